@@ -1,0 +1,130 @@
+"""Command line: ``python -m solver {run, scenes, show}``.
+
+Exit status: 0 done, 1 the run failed (diverged; what it had is written), 2 bad input
+(one-line error, nothing run), 3 the run stopped at its budget (status ``timeout``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m solver", description="Charged cluster-droplet impact simulator.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scene (a TOML file or a preset name)")
+    r.add_argument("scene", help="scene file or preset name (see 'python -m solver scenes')")
+    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a scene value, e.g. --set field.E=[1000,0,0] --set duration=0.2")
+    r.add_argument("--out", help="write the run to this HDF5 file")
+    r.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    sub.add_parser("scenes", help="list the built-in presets")
+    s = sub.add_parser("show", help="summarise a result file")
+    s.add_argument("path")
+    return p
+
+
+def _cmd_run(args) -> int:
+    from . import io
+    from .run import Simulation
+    from .scene import load_scene
+
+    scene = load_scene(args.scene, args.overrides)
+    result = Simulation(scene, progress=not args.quiet and not args.json).run()
+    if args.out:
+        io.write_result(result, args.out)
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        _print_summary(result.to_json())
+    for line in result.warnings:
+        print(f"warning: {line}", file=sys.stderr)
+    if result.status == "failed":
+        print(f"error: run failed: {result.message}" + (f" (partial result in {args.out})"
+                                                         if args.out else ""), file=sys.stderr)
+        return 1
+    if result.status == "timeout":
+        print(f"warning: run stopped: {result.message}", file=sys.stderr)
+        return 3
+    return 0
+
+
+def _print_summary(summary: dict) -> None:
+    steps = summary["steps"]
+    print(f"scene {summary['scene']}: {summary['status']} at t = {summary['t']:.6g} s "
+          f"in {summary['wall_time_s']:.2f} s wall")
+    print(f"  steps: {steps['accepted']} accepted, {steps['rejected']} rejected, "
+          f"{steps['iterations_mean']:.2f} iterations per attempt, dt in "
+          f"[{steps['dt_min']:.3g}, {steps['dt_max']:.3g}] s")
+    for label, key in (("remaining", "fom"), ("deposited", "fom_deposited")):
+        f = summary[key]
+        print(f"  {label} ({f['count']}): deposition fraction {f['deposition_fraction']:.4g} "
+              f"(d_tar {f['d_tar']:g}), mean x {f['mean_x']}, var x {f['var_x']}, "
+              f"mean d {f['mean_d']}, var d {f['var_d']}, removed {f['removed']}")
+    ov = summary["overlap"]
+    print(f"  overlap: largest pair {ov['run_max_pair_overlap']:.3g}, wall penetration "
+          f"{ov['run_max_wall_penetration']:.3g} (radii, over the run)")
+    led = summary["ledger"]
+    print(f"  energy ledger: drift {led['drift']:.3g} J ({led['drift_relative']:.3g} relative), "
+          f"dissipated by contacts {led['dissipated']:.4g} J")
+    if summary.get("analysis"):
+        print("  analysis: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                                        for k, v in summary["analysis"].items()))
+    if summary["message"]:
+        print(f"  message: {summary['message']}")
+
+
+def _cmd_scenes(args) -> int:
+    from .scene import load_scene, preset_names
+
+    for name in preset_names():
+        scene = load_scene(name)
+        print(f"{name:16s} {scene.description}")
+    return 0
+
+
+def _cmd_show(args) -> int:
+    from .io import read_result
+
+    path = Path(args.path)
+    if not path.exists():
+        raise FileNotFoundError(f"result file '{path}': no such file")
+    data = read_result(path)
+    prov = data["provenance"]
+    print(f"{path}: scene '{data['scene'].name}', status {data['status']}"
+          f"{'' if data['complete'] else ' (incomplete)'}, t = {data['t']:.6g} s")
+    print(f"  written by solver {prov['package_version']} ({prov['git_commit']}), numpy {prov['numpy']}, "
+          f"numba {prov['numba']}, seed {prov['seed']}, on {prov['host']} at {prov['created']}")
+    print(f"  particles remaining: {data['final']['positions'].shape[0]}, removed: "
+          f"{data['final']['removed_ids'].size}, traces: {sorted(data['traces'])}, "
+          f"snapshots: {data['snapshots']}")
+    _print_summary(data["summary"])
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .scene import SceneError
+
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": _cmd_run, "scenes": _cmd_scenes, "show": _cmd_show}[args.command](args)
+    except (SceneError, FileNotFoundError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

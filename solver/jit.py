@@ -1,0 +1,43 @@
+"""The one place that sets numba's compilation flags.
+
+Every kernel of the package is compiled with :func:`jit`, so a change of policy
+(caching, the fast-math flag set, the error model) is made here and nowhere else.
+
+* ``cache=True``: compiled machine code is stored next to the sources (or under
+  ``NUMBA_CACHE_DIR``) so a second process, e.g. an MPI rank, compiles nothing.
+  Kernels are plain top-level functions, never closures, because closures that
+  capture other jitted functions miss the on-disk cache (numba issue 6264).
+* ``error_model="numpy"``: a division by zero gives inf/nan instead of raising,
+  which removes the zero test that otherwise blocks vectorisation.
+* ``fastmath``: the LLVM flag set *without* ``nnan`` and ``ninf`` so that NaN
+  checks inside kernels survive (numba issues 2919 and 9383); reassociation and
+  contraction are what let the pair loops vectorise.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numba
+
+FASTMATH_FLAGS: frozenset[str] = frozenset({"contract", "arcp", "nsz", "afn", "reassoc"})
+
+JIT_OPTIONS: dict = {
+    "cache": os.environ.get("SOLVER_NO_JIT_CACHE", "") == "",
+    "nogil": True,
+    "error_model": "numpy",
+    "fastmath": set(FASTMATH_FLAGS),
+}
+
+
+def jit(function=None, **overrides):
+    """``numba.njit`` with the project's flags; usable bare or with overrides."""
+    options = {**JIT_OPTIONS, **overrides}
+    if function is None:
+        return lambda f: numba.njit(**options)(f)
+    return numba.njit(**options)(function)
+
+
+def set_threads(count: int | None = None) -> None:
+    """Limit numba to ``count`` threads (default 1: one thread per MPI rank)."""
+    numba.set_num_threads(1 if count is None else count)

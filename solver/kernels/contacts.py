@@ -1,0 +1,350 @@
+"""Contact kernels [MODEL.md 3]: detection with a hashed cell list, impulse solves.
+
+Conventions (see ``solver/laws/contact.py``): for contact k between particles
+i = ci[k] and j = cj[k] (j = -1: the wall), n_k points from i to j (into the wall);
+the closing speed c = (v_i - v_j) . n is positive when approaching; a normal
+impulse P >= 0 acts as -P n on i and +P n on j; the friction impulse T (a vector
+in the tangent plane) acts as +T on i and -T on j.
+
+Shapes: R, V, A (accelerations F/m) are (3, N); per-contact arrays are (M,).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..jit import jit
+from ..laws.contact import bounce_speed, paper_normal_impulse, restitution
+
+# --------------------------------------------------------------------------- detection
+
+_HASH_X = 73856093
+_HASH_Y = 19349663
+_HASH_Z = 83492791
+
+
+@jit
+def _cell_hash(ix, iy, iz, size):
+    h = (ix * _HASH_X) ^ (iy * _HASH_Y) ^ (iz * _HASH_Z)
+    return h % size if h >= 0 else (-h) % size
+
+
+@jit
+def find_pair_candidates(R, V, A, radius, dt, skin, cell, out_i, out_j):
+    """Pairs whose gap may close within the step: gap <= max(c, c + A dt, 0) dt + skin.
+
+    A hashed cell list with cells of edge ``cell`` (at least the largest possible
+    reach 2 a_max + margin) finds neighbours in O(N); each pair is tested once
+    (j > i). Writes up to ``out_i.size`` pairs into out_i/out_j and returns the
+    number found (may exceed the capacity: then the caller grows the buffers and
+    calls again). ``skin`` is per particle pair: skin * min(a_i, a_j).
+    """
+    n = radius.size
+    size = 2 * n + 1
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    cz = np.empty(n, np.int64)
+    bucket = np.empty(n, np.int64)
+    inv = 1.0 / cell
+    for i in range(n):
+        cx[i] = int(math.floor(R[0, i] * inv))
+        cy[i] = int(math.floor(R[1, i] * inv))
+        cz[i] = int(math.floor(R[2, i] * inv))
+        bucket[i] = _cell_hash(cx[i], cy[i], cz[i], size)
+    start = np.zeros(size + 1, np.int64)
+    for i in range(n):
+        start[bucket[i] + 1] += 1
+    for b in range(size):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[fill[bucket[i]]] = i
+        fill[bucket[i]] += 1
+    found = 0
+    for i in range(n):
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    kx = cx[i] + ox
+                    ky = cy[i] + oy
+                    kz = cz[i] + oz
+                    b = _cell_hash(kx, ky, kz, size)
+                    for s in range(start[b], start[b + 1]):
+                        j = order[s]
+                        if j <= i or cx[j] != kx or cy[j] != ky or cz[j] != kz:
+                            continue
+                        dx = R[0, j] - R[0, i]
+                        dy = R[1, j] - R[1, i]
+                        dz = R[2, j] - R[2, i]
+                        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                        gap = d - radius[i] - radius[j]
+                        nx = dx / d
+                        ny = dy / d
+                        nz = dz / d
+                        c = ((V[0, i] - V[0, j]) * nx + (V[1, i] - V[1, j]) * ny
+                             + (V[2, i] - V[2, j]) * nz)
+                        push = ((A[0, i] - A[0, j]) * nx + (A[1, i] - A[1, j]) * ny
+                                + (A[2, i] - A[2, j]) * nz)
+                        reach = max(c, c + push * dt, 0.0) * dt + skin * min(radius[i], radius[j])
+                        if gap <= reach:
+                            if found < out_i.size:
+                                out_i[found] = i
+                                out_j[found] = j
+                            found += 1
+    return found
+
+
+@jit
+def find_wall_candidates(R, V, A, radius, wall_x, facing, dt, skin, out_i):
+    """Particles that touch the wall or may reach it within the step (same test)."""
+    found = 0
+    nx = -facing
+    for i in range(radius.size):
+        gap = (wall_x - R[0, i] - radius[i]) if facing < 0.0 else (R[0, i] - radius[i] - wall_x)
+        c = V[0, i] * nx
+        push = A[0, i] * nx
+        if gap <= max(c, c + push * dt, 0.0) * dt + skin * radius[i]:
+            out_i[found] = i
+            found += 1
+    return found
+
+
+@jit
+def contact_geometry(ci, cj, R, V, A, radius, inv_mass, wall_x, facing, nrm, gap, closing, push, mu_red):
+    """Normal, gap, closing speed, relative smooth push and reduced mass of each contact."""
+    for k in range(ci.size):
+        i = ci[k]
+        j = cj[k]
+        if j >= 0:
+            dx = R[0, j] - R[0, i]
+            dy = R[1, j] - R[1, i]
+            dz = R[2, j] - R[2, i]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            nx = dx / d
+            ny = dy / d
+            nz = dz / d
+            gap[k] = d - radius[i] - radius[j]
+            closing[k] = (V[0, i] - V[0, j]) * nx + (V[1, i] - V[1, j]) * ny + (V[2, i] - V[2, j]) * nz
+            push[k] = (A[0, i] - A[0, j]) * nx + (A[1, i] - A[1, j]) * ny + (A[2, i] - A[2, j]) * nz
+            mu_red[k] = 1.0 / (inv_mass[i] + inv_mass[j])
+        else:
+            nx = -facing
+            ny = 0.0
+            nz = 0.0
+            gap[k] = (wall_x - R[0, i] - radius[i]) if facing < 0.0 else (R[0, i] - radius[i] - wall_x)
+            closing[k] = V[0, i] * nx
+            push[k] = A[0, i] * nx
+            mu_red[k] = 1.0 / inv_mass[i]
+        nrm[0, k] = nx
+        nrm[1, k] = ny
+        nrm[2, k] = nz
+
+
+@jit
+def contact_targets(ci, cj, radius, gap, closing, push, approach, dt, dt_collision, skin, slop, bias,
+                    e0, e_min, v_star, target, impact, e_used):
+    """Target closing speed of each contact for the split rule [MODEL.md 3, 4].
+
+    * touching (gap <= skin) and closing at the (frozen) approach speed c_ref > 0:
+      an impact; the target is -bounce, the rebound e c_ref that survives the push
+      over the rest of the step (e from the restitution law at dv = c_ref);
+    * otherwise the pair may close at most its gap within the step (gap/dt:
+      speculative, never a bounce at a distance);
+    * a pair overlapping by more than the slop is also driven apart at
+      bias * (overlap - slop) / dt (position correction; nothing stays frozen in).
+    ``approach`` is the remembered closing speed of a contact first seen at a
+    distance (0 if none); ``skin`` and ``slop`` are fractions of the smaller radius.
+    """
+    for k in range(ci.size):
+        i = ci[k]
+        j = cj[k]
+        a = radius[i] if j < 0 else min(radius[i], radius[j])
+        c_ref = max(closing[k], approach[k])
+        if gap[k] <= skin * a and c_ref > 0.0 and closing[k] > 0.0:
+            e = restitution(c_ref, e0, e_min, v_star)
+            t = -bounce_speed(c_ref, push[k], e, dt, dt_collision)
+            impact[k] = True
+            e_used[k] = e
+        else:
+            t = max(gap[k], 0.0) / dt
+            impact[k] = False
+            e_used[k] = 0.0
+        over = -gap[k] - slop * a
+        if over > 0.0:
+            t = min(t, -bias * over / dt)
+        target[k] = t
+
+
+# --------------------------------------------------------------------------- solve
+
+
+@jit
+def apply_impulses(ci, cj, nrm, pn, pt, inv_mass, U):
+    """Add the velocity change of accumulated impulses (pn normal, pt friction) to U."""
+    for k in range(ci.size):
+        i = ci[k]
+        j = cj[k]
+        for d in range(3):
+            imp = -pn[k] * nrm[d, k] + pt[d, k]
+            U[d, i] += imp * inv_mass[i]
+            if j >= 0:
+                U[d, j] -= imp * inv_mass[j]
+
+
+@jit
+def sequential_impulses(ci, cj, nrm, target, mu, inv_mass, U, pn, pt, max_passes, tolerance):
+    """Projected Gauss-Seidel passes over the contacts (sequential impulses).
+
+    Per contact: the normal impulse accumulator pn >= 0 is moved so that the closing
+    speed equals ``target`` (or stays below it with pn = 0); the friction
+    accumulator pt is moved to stop the tangential slip and projected onto the cone
+    |pt| <= mu pn (mu fixed for the step, so the passes converge: no stick/slip
+    switch flips between passes). U (3, N) holds velocities and is updated in place;
+    pn, pt are warm-start values on entry (already applied to U by the caller).
+    Stops when the largest change of an impulse in a pass is below ``tolerance``
+    times the largest impulse. Returns (passes, converged).
+    """
+    m = ci.size
+    if m == 0:
+        return 0, True
+    for sweep in range(max_passes):
+        largest_change = 0.0
+        largest = 0.0
+        for k in range(m):
+            i = ci[k]
+            j = cj[k]
+            wi = inv_mass[i]
+            wj = inv_mass[j] if j >= 0 else 0.0
+            mr = 1.0 / (wi + wj)
+            nx = nrm[0, k]
+            ny = nrm[1, k]
+            nz = nrm[2, k]
+            rx = U[0, i]
+            ry = U[1, i]
+            rz = U[2, i]
+            if j >= 0:
+                rx -= U[0, j]
+                ry -= U[1, j]
+                rz -= U[2, j]
+            c = rx * nx + ry * ny + rz * nz
+            new_pn = max(pn[k] + mr * (c - target[k]), 0.0)
+            dp = new_pn - pn[k]
+            pn[k] = new_pn
+            rx -= dp * (wi + wj) * nx
+            ry -= dp * (wi + wj) * ny
+            rz -= dp * (wi + wj) * nz
+            # tangential slip of j relative to i: w = -(r - (r.n) n), r = v_i - v_j
+            rn = rx * nx + ry * ny + rz * nz
+            qx = pt[0, k] - mr * (rx - rn * nx)
+            qy = pt[1, k] - mr * (ry - rn * ny)
+            qz = pt[2, k] - mr * (rz - rn * nz)
+            q = math.sqrt(qx * qx + qy * qy + qz * qz)
+            limit = mu[k] * new_pn
+            if q > limit:
+                s = limit / q
+                qx *= s
+                qy *= s
+                qz *= s
+            dqx = qx - pt[0, k]
+            dqy = qy - pt[1, k]
+            dqz = qz - pt[2, k]
+            pt[0, k] = qx
+            pt[1, k] = qy
+            pt[2, k] = qz
+            U[0, i] += (dqx - dp * nx) * wi
+            U[1, i] += (dqy - dp * ny) * wi
+            U[2, i] += (dqz - dp * nz) * wi
+            if j >= 0:
+                U[0, j] -= (dqx - dp * nx) * wj
+                U[1, j] -= (dqy - dp * ny) * wj
+                U[2, j] -= (dqz - dp * nz) * wj
+            change = max(abs(dp), math.sqrt(dqx * dqx + dqy * dqy + dqz * dqz))
+            largest_change = max(largest_change, change)
+            largest = max(largest, new_pn, q)
+        if largest_change <= tolerance * largest or largest == 0.0:
+            return sweep + 1, True
+    return max_passes, False
+
+
+@jit
+def paper_impulses(ci, cj, nrm, gap, closing, push, mu_red, R, V, A, inv_mass, dt_collision,
+                   e0, e_min, v_star, mu_s, mu_d, J):
+    """The paper's rule taken literally [MODEL.md 3]: one pass from the start state.
+
+    Contact when the spheres touch (gap <= 0) and approach; P = mu_red ((1+e) c +
+    A delta_t); stick when |J_stick| <= mu_s P with J_stick = mu_red (w + dA_t
+    delta_t), else slip with mu_d P along w. Impulses of all contacts are summed per
+    particle into J (3, N), computed pair by pair from the same start state.
+    Returns the number of active contacts.
+    """
+    active = 0
+    for k in range(ci.size):
+        if gap[k] > 0.0 or closing[k] <= 0.0:
+            continue
+        active += 1
+        i = ci[k]
+        j = cj[k]
+        nx = nrm[0, k]
+        ny = nrm[1, k]
+        nz = nrm[2, k]
+        e = restitution(closing[k], e0, e_min, v_star)
+        p = max(paper_normal_impulse(closing[k], push[k], mu_red[k], e, dt_collision), 0.0)
+        rx = V[0, i]
+        ry = V[1, i]
+        rz = V[2, i]
+        ax = A[0, i]
+        ay = A[1, i]
+        az = A[2, i]
+        if j >= 0:
+            rx -= V[0, j]
+            ry -= V[1, j]
+            rz -= V[2, j]
+            ax -= A[0, j]
+            ay -= A[1, j]
+            az -= A[2, j]
+        rn = rx * nx + ry * ny + rz * nz
+        an = ax * nx + ay * ny + az * nz
+        # stick impulse on i: mu_red (w + (A_j - A_i)_t delta_t), w = -(r - rn n)
+        sx = -mu_red[k] * ((rx - rn * nx) + (ax - an * nx) * dt_collision)
+        sy = -mu_red[k] * ((ry - rn * ny) + (ay - an * ny) * dt_collision)
+        sz = -mu_red[k] * ((rz - rn * nz) + (az - an * nz) * dt_collision)
+        s = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if s > mu_s * p and s > 0.0:
+            f = mu_d * p / s
+            sx *= f
+            sy *= f
+            sz *= f
+        jx = -p * nx + sx
+        jy = -p * ny + sy
+        jz = -p * nz + sz
+        J[0, i] += jx
+        J[1, i] += jy
+        J[2, i] += jz
+        if j >= 0:
+            J[0, j] -= jx
+            J[1, j] -= jy
+            J[2, j] -= jz
+    return active
+
+
+@jit
+def overlap_stats(ci, cj, R, radius):
+    """(largest, mean) overlap of touching pairs as a fraction of the smaller radius; count."""
+    largest = 0.0
+    total = 0.0
+    count = 0
+    for k in range(ci.size):
+        i = ci[k]
+        j = cj[k]
+        if j < 0:
+            continue
+        d = math.sqrt((R[0, j] - R[0, i]) ** 2 + (R[1, j] - R[1, i]) ** 2 + (R[2, j] - R[2, i]) ** 2)
+        over = (radius[i] + radius[j] - d) / min(radius[i], radius[j])
+        if over > 0.0:
+            largest = max(largest, over)
+            total += over
+            count += 1
+    return largest, total / max(count, 1), count
