@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -40,6 +41,12 @@ def _cmd_run(args) -> int:
     from .scene import load_scene
 
     scene = load_scene(args.scene, args.overrides)
+    if args.out:
+        out_dir = Path(args.out).resolve().parent
+        if not out_dir.is_dir():
+            raise FileNotFoundError(f"--out '{args.out}': folder {out_dir} does not exist")
+        if not os.access(out_dir, os.W_OK):
+            raise PermissionError(f"--out '{args.out}': folder {out_dir} is not writable")
     result = Simulation(scene, progress=not args.quiet and not args.json).run()
     if args.out:
         io.write_result(result, args.out)
@@ -118,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"run": _cmd_run, "scenes": _cmd_scenes, "show": _cmd_show}[args.command](args)
-    except (SceneError, FileNotFoundError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (SceneError, ValueError, OSError) as exc:
+        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

@@ -135,21 +135,26 @@ class ContactSolver:
         self.solve_seconds = 0.0
 
     # ------------------------------------------------------------------ detection
-    def candidates(self, state: State, V: np.ndarray, A: np.ndarray, dt: float
+    def candidates(self, state: State, V: np.ndarray, A: np.ndarray, dt: float, skin: float | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
-        """Pairs (j >= 0) and wall contacts (j = -1) that may close within dt at velocities V."""
+        """Pairs (j >= 0) and wall contacts (j = -1) whose gap may close within dt at velocities V.
+
+        ``skin`` (fraction of the radius, default the contact skin) is added to the reach;
+        a negative value asks for pairs that would overlap by more than that.
+        """
         t0 = time.perf_counter()
         law = self.law
+        skin = law.skin if skin is None else skin
         parts_i, parts_j = [], []
         if self.pairs_on and state.count > 1:
             speed = float(np.sqrt((V ** 2).sum(axis=0)).max())
             accel = float(np.sqrt((A ** 2).sum(axis=0)).max())
             a_max = float(state.radius.max())
-            cell = 2.0 * a_max + 2.0 * (speed + accel * dt) * dt + law.skin * a_max
+            cell = 2.0 * a_max + 2.0 * (speed + accel * dt) * dt + max(skin, 0.0) * a_max
             if not math.isfinite(cell):
                 cell = 2.0 * a_max
             while True:
-                found = kc.find_pair_candidates(state.R, V, A, state.radius, dt, law.skin, cell,
+                found = kc.find_pair_candidates(state.R, V, A, state.radius, dt, skin, cell,
                                                 self._pi, self._pj)
                 if found <= self._pi.size:
                     break
@@ -161,7 +166,7 @@ class ContactSolver:
             w = self.scene.wall
             out = np.empty(state.count, np.int64)
             found = kc.find_wall_candidates(state.R, V, A, state.radius, w.x, float(w.facing),
-                                            dt, law.skin, out)
+                                            dt, skin, out)
             parts_i.append(out[:found])
             parts_j.append(np.full(found, -1, np.int64))
         self.detect_seconds += time.perf_counter() - t0
@@ -195,19 +200,21 @@ class ContactSolver:
             self._solve_paper(state, A, dt, ci, cj, step)
             self.solve_seconds += time.perf_counter() - t0
             return step
+        ci, cj = self._order(state, ci, cj)
         warm = None
         for _ in range(self.MAX_ROUNDS):
             sol = self._solve_set(state, A, dt, t, ci, cj, warm)
             V_eff = phi * sol["U_end"] + (1.0 - phi) * sol["U"]
             self.solve_seconds += time.perf_counter() - t0
-            ni, nj = self.candidates(state, V_eff, np.zeros_like(A), dt)
+            # only pairs the solved motion would push deeper than the slop: shallower ones
+            # are caught by the next step's detection and bias
+            ni, nj = self.candidates(state, V_eff, np.zeros_like(A), dt, skin=-self.law.slop)
             t0 = time.perf_counter()
             new_keys = self._keys(state, ni, nj)
             fresh = ~np.isin(new_keys, sol["keys"])
             if not fresh.any():
                 break
-            ci = np.concatenate([ci, ni[fresh]])
-            cj = np.concatenate([cj, nj[fresh]])
+            ci, cj = self._order(state, np.concatenate([ci, ni[fresh]]), np.concatenate([cj, nj[fresh]]))
             warm = sol
             step.rounds += 1
         self._finish(state, dt, t, sol, step)
@@ -215,6 +222,18 @@ class ContactSolver:
         return step
 
     MAX_ROUNDS = 8
+
+    def _order(self, state, ci, cj):
+        """Contacts sorted from the wall outwards (wall contacts first, then pairs by the
+        distance of their midpoint from the wall), so a pass carries support up a pile."""
+        x = state.R[0]
+        mid = np.where(cj >= 0, 0.5 * (x[ci] + x[np.maximum(cj, 0)]), x[ci])
+        if self.scene.wall is not None:
+            dist = np.abs(self.scene.wall.x - mid) + np.where(cj >= 0, 0.0, -1e300)
+        else:
+            dist = mid
+        order = np.argsort(dist, kind="stable")
+        return ci[order], cj[order]
 
     def _solve_paper(self, state, A, dt, ci, cj, step) -> None:
         law = self.law
@@ -269,6 +288,7 @@ class ContactSolver:
         old = was >= 0
         mu = np.where(old, np.where(was == 1, law.friction_dynamic, law.friction_static), mu)
         passes = law.max_passes if law.solver == "sequential" else 1
+        v_tol = law.position_tolerance * float(state.radius.min()) / dt
 
         # warm starts: the previous round of this step (both phases), else the previous
         # step's load impulses scaled to this dt
@@ -292,12 +312,13 @@ class ContactSolver:
         U = state.V.copy()
         kc.apply_impulses(ci, cj, nrm, pn_imp, pt_imp, state.inv_mass, U)
         used1, ok1 = kc.sequential_impulses(ci, cj, nrm, target, mu, state.inv_mass, U, pn_imp, pt_imp,
-                                            passes, law.pass_tolerance)
+                                            passes, law.pass_tolerance, law.relaxation, v_tol)
         U0 = U + dt * A
         U2 = U0.copy()
         kc.apply_impulses(ci, cj, nrm, pn_load, pt_load, state.inv_mass, U2)
+        load_passes = min(passes, law.max_passes_load) if (warm is not None or np.any(known)) else passes
         used2, ok2 = kc.sequential_impulses(ci, cj, nrm, target, mu, state.inv_mass, U2, pn_load, pt_load,
-                                            passes, law.pass_tolerance)
+                                            load_passes, law.pass_tolerance, law.relaxation, v_tol)
         return {"ci": ci, "cj": cj, "keys": keys, "known": known, "pos": pos, "gap": gap,
                 "closing": closing, "approach": approach, "impact": impact, "mu": mu, "was": was,
                 "radius_pair": None, "pn_imp": pn_imp, "pt_imp": pt_imp, "pn_load": pn_load,

@@ -18,13 +18,15 @@ def sliding(v0: float, mass: float, normal_force: float, mu_d: float) -> dict[st
     having slid s = m v0^2/(2 qE mu_d).
     """
     decel = mu_d * normal_force / mass
+    if decel <= 0.0:  # no friction (or no pressing force): it never stops
+        return {"stop_time": math.inf, "distance": math.inf, "deceleration": decel}
     return {"stop_time": v0 / decel, "distance": v0 * v0 / (2.0 * decel), "deceleration": decel}
 
 
 def sliding_distance(t: np.ndarray, v0: float, mass: float, normal_force: float, mu_d: float) -> np.ndarray:
     """s(t) = v0 t - mu_d qE t^2/(2m) before the stop, s_stop after."""
     decel = mu_d * normal_force / mass
-    t = np.minimum(np.asarray(t, float), v0 / decel)
+    t = np.asarray(t, float) if decel <= 0.0 else np.minimum(np.asarray(t, float), v0 / decel)
     return v0 * t - 0.5 * decel * t * t
 
 

@@ -70,6 +70,8 @@ def write_result(result: RunResult, path: str | Path) -> Path:
 def read_result(path: str | Path) -> dict:
     """Read a run file back: scene (a :class:`Scene`), summary, arrays, provenance."""
     with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "solver-run-1":
+            raise ValueError(f"'{path}' is not a solver run file (no format 'solver-run-1')")
         out = {
             "scene": scene_from_toml(f.attrs["scene_toml"]),
             "scene_toml": f.attrs["scene_toml"],

@@ -39,5 +39,5 @@ def provenance() -> dict[str, str]:
         "h5py": h5py.__version__,
         "host": socket.gethostname(),
         "platform": platform.platform(),
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }

@@ -65,7 +65,8 @@ class StepStats:
 
     def summary(self) -> dict[str, Any]:
         dts = np.asarray(self.dt_history) if self.dt_history else np.zeros(1)
-        hist, edges = np.histogram(np.log10(dts[dts > 0]) if np.any(dts > 0) else [0.0], bins=12)
+        logs = np.log10(dts[dts > 0]) if np.any(dts > 0) else np.zeros(1)
+        hist, edges = np.histogram(logs, bins=12, range=(float(logs.min()) - 0.01, float(logs.max()) + 0.01))
         return {
             "accepted": self.accepted,
             "rejected": self.rejected,

@@ -42,12 +42,12 @@ def _fail(key: str, value: Any, allowed: str) -> SceneError:
     return SceneError(f"scene key '{key}' = {shown}: {allowed}")
 
 
-def _number(key: str, value: Any) -> float:
+def _number(key: str, value: Any, allow_inf: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _fail(key, value, "expected a number")
     value = float(value)
-    if math.isnan(value):
-        raise _fail(key, value, "expected a number, not NaN")
+    if math.isnan(value) or (math.isinf(value) and not allow_inf):
+        raise _fail(key, value, "expected a finite number")
     return value
 
 
@@ -183,8 +183,12 @@ class Contact:
     ``friction_static`` (mu_s) >= ``friction_dynamic`` (mu_d). ``gamma``: collision
     duration as a fraction of the step (0 < gamma <= 0.01). ``skin`` and ``slop``
     are fractions of the smaller radius. ``solver = "sequential"``: Gauss-Seidel
-    passes until the impulses change by less than ``pass_tolerance`` of their size
-    (at most ``max_passes``); ``"single-pass"``: one pass, as in the paper.
+    passes until the impulses change by less than ``pass_tolerance`` of their size,
+    or until a pass changes no relative velocity by more than ``position_tolerance``
+    radii per step (at most ``max_passes``; the load phase, warm-started from the
+    previous step so that its passes go on from step to step, at most
+    ``max_passes_load``); ``relaxation``: over-relaxation factor
+    of the passes; ``"single-pass"``: one pass, as in the paper.
     ``rule = "paper"``: the paper's impulse and stick test taken literally
     (geometric detection, one pass, impulses applied as one jump) for comparison.
     ``particles``/``wall``: which contact kinds are on.
@@ -202,7 +206,10 @@ class Contact:
     bias: float = 0.2
     solver: str = "sequential"
     max_passes: int = 200
+    max_passes_load: int = 30
     pass_tolerance: float = 1.0e-6
+    relaxation: float = 1.0
+    position_tolerance: float = 1.0e-5
     rule: str = "split"
     particles: bool = True
     wall: bool = True
@@ -380,7 +387,7 @@ def _convert(key: str, value: Any, default: Any, name: str) -> Any:
     if isinstance(default, int):
         return _integer(key, value)
     if isinstance(default, float):
-        return _number(key, value)
+        return _number(key, value, allow_inf=name == "v_star")
     if isinstance(default, str):
         if not isinstance(value, str):
             raise _fail(key, value, "expected a string")
@@ -500,7 +507,10 @@ def validate(scene: Scene) -> None:
         _choice("contact.solver", c.solver, ("sequential", "single-pass"))
         _choice("contact.rule", c.rule, ("split", "paper"))
         _check_range("contact.max_passes", c.max_passes, 1)
+        _check_range("contact.max_passes_load", c.max_passes_load, 1)
         _check_range("contact.pass_tolerance", c.pass_tolerance, 0.0, low_open=True)
+        _check_range("contact.position_tolerance", c.position_tolerance, 0.0)
+        _check_range("contact.relaxation", c.relaxation, 0.0, 2.0, low_open=True, high_open=True)
 
     g = scene.integrator
     _choice("integrator.method", g.method, ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris"))
@@ -580,7 +590,15 @@ def _toml_value(value: Any) -> str:
             return "inf" if value > 0 else "-inf"
         return repr(value)
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        out = []
+        for ch in value:
+            if ch == "\\" or ch == '"':
+                out.append("\\" + ch)
+            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+                out.append(f"\\u{ord(ch):04x}")
+            else:
+                out.append(ch)
+        return '"' + "".join(out) + '"'
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")
