@@ -38,6 +38,13 @@ def _stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
     return float(min(t2 + s2 * (t2 - t1) / (s1 - s2), t[k]))
 
 
+def _mass(scene, pid: int) -> float:
+    """Mass (kg) of scene particle ``pid`` (from the scene: it may have been removed)."""
+    p = scene.particles
+    a = p.radii[pid] if p.radii else p.radius
+    return p.density * 4.0 / 3.0 * math.pi * a ** 3
+
+
 def _normal_force(scene) -> float:
     E = scene.field.E if scene.field is not None else (0.0, 0.0, 0.0)
     return -scene.wall.facing * scene.particles.charge * E[0]
@@ -54,7 +61,7 @@ def _sliding(result) -> dict:
     v_start = tr[0, 5:7]
     v0 = float(np.hypot(*v_start))
     v_along = tr[:, 5:7] @ (v_start / max(v0, 1e-300))
-    mass = float(result.masses[0])
+    mass = _mass(scene, 0)
     ref = exact.sliding(v0, mass, _normal_force(scene), scene.contact.friction_dynamic)
     stop = _stop_time(t, v_along, v0)
     s_exact = exact.sliding_distance(t, v0, mass, _normal_force(scene), scene.contact.friction_dynamic)
@@ -81,7 +88,7 @@ def _spring_pair(result) -> dict:
     rel_velocity = 0.5 * (b[:, 4:7] - a[:, 4:7])
     v0 = float(np.linalg.norm(rel_velocity[0]))
     v_along = rel_velocity @ (rel_velocity[0] / max(v0, 1e-300))
-    mass = float(result.masses[0])
+    mass = _mass(scene, 0)
     ref = exact.spring_pair(v0, mass, scene.spring.stiffness, _normal_force(scene),
                             scene.contact.friction_dynamic, scene.contact.friction_static)
     stop = _stop_time(t, v_along, v0)
@@ -108,7 +115,7 @@ def _gyration(result) -> dict:
         return {}
     t = tr[:, 0]
     q = scene.particles.charge
-    mass = float(result.masses[0])
+    mass = _mass(scene, 0)
     E = scene.field.E if scene.field is not None else (0.0, 0.0, 0.0)
     B = scene.field.B if scene.field is not None else (0.0, 0.0, 0.0)
     r_ex, v_ex = exact.gyration(t, tr[0, 1:4], tr[0, 4:7], q, mass, E, B)
@@ -140,7 +147,7 @@ def _head_on(result) -> dict:
         return {}
     n = a[0, 1:4] - b[0, 1:4]
     n = -n / np.linalg.norm(n)  # from 0 to 1
-    mi, mj = float(result.masses[0]), float(result.masses[1])
+    mi, mj = _mass(scene, 0), _mass(scene, 1)
     ui, uj = float(a[0, 4:7] @ n), float(b[0, 4:7] @ n)
     c = scene.contact
     e = exact.restitution(ui - uj, c.restitution, c.restitution_min, c.v_star) if c.law == "velocity" \
@@ -167,7 +174,7 @@ def _impact(result) -> dict:
     tr = result.traces.get(0)
     if tr is None or len(tr) < 2:
         return {}
-    a = float(result.radii[0]) if result.radii.size else scene.particles.radius
+    a = scene.particles.radii[0] if scene.particles.radii else scene.particles.radius
     facing = scene.wall.facing
     gap = (scene.wall.x - tr[:, 1] - a) if facing < 0 else (tr[:, 1] - a - scene.wall.x)
     normal_speed = -facing * tr[:, 4]  # positive towards the wall

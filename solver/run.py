@@ -448,6 +448,9 @@ class Simulation:
         self.dt = g.dt0
         try:
             while self.state.t < scene.duration * (1.0 - 1e-12):
+                if self.state.count == 0:
+                    message = f"no particles left at t = {self.state.t:.6g} s (all left the window)"
+                    break
                 if budget.max_steps and self.stats.accepted >= budget.max_steps:
                     status, message = "timeout", f"step budget of {budget.max_steps} steps reached"
                     break

@@ -95,7 +95,9 @@ def kinetic_change(V_before, V_after, mass):
     for i in range(mass.size):
         s = 0.0
         for d in range(3):
-            s += V_after[d, i] ** 2 - V_before[d, i] ** 2
+            # (a - b)(a + b), not a^2 - b^2: exactly 0 for an unchanged velocity even
+            # when fast-math reassociates the sums
+            s += (V_after[d, i] - V_before[d, i]) * (V_after[d, i] + V_before[d, i])
         total += 0.5 * mass[i] * s
     return total
 
