@@ -136,7 +136,8 @@ def _gyration(result) -> dict:
         perp = w - (w @ b)[:, None] * b
         norm = np.linalg.norm(perp, axis=1)
         out["v_perp_relative_change"] = float(np.max(np.abs(norm / norm[0] - 1.0)))
-        out["omega_dt_max"] = abs(q) * bn / mass * float(result.dt_series.max()) if result.dt_series.size else 0.0
+        dt_max = float(result.dt_series.max()) if result.dt_series.size else 0.0
+        out["omega_dt_max"] = abs(q) * bn / mass * dt_max
     return out
 
 

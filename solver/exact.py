@@ -80,7 +80,8 @@ def gyration(t, r0, v0, q: float, mass: float, E, B) -> tuple[np.ndarray, np.nda
     ub = np.cross(u0, b)
     wt = omega * t
     v = v_d + (along + acc * t) * b + u0 * np.cos(wt) + ub * np.sin(wt)
-    r = r0 + v_d * t + (along * t + 0.5 * acc * t * t) * b + (u0 * np.sin(wt) + ub * (1.0 - np.cos(wt))) / omega
+    circle = (u0 * np.sin(wt) + ub * (1.0 - np.cos(wt))) / omega
+    r = r0 + v_d * t + (along * t + 0.5 * acc * t * t) * b + circle
     return r, v
 
 

@@ -144,7 +144,8 @@ def test_gyration_3d_against_closed_form(method):
 def test_gyration_error_is_second_order():
     errors = []
     for dt in (4e-4, 2e-4):
-        r = run("gyration", **{"integrator.method": "fixed-phi", "integrator.dt0": dt, "integrator.tol": 1e-14})
+        r = run("gyration", **{"integrator.method": "fixed-phi", "integrator.dt0": dt,
+                               "integrator.tol": 1e-14})
         errors.append(r.analysis["position_error_max"])
     assert math.log2(errors[0] / errors[1]) == pytest.approx(2.0, abs=0.15)
 
