@@ -1,0 +1,93 @@
+"""``python -m sweep {run, table, plot, submit}``.
+
+Exit status of ``run``: 0 every point done, 1 some points failed or timed out, 2 refused
+(bad sweep file or arguments, mis-launch, results file locked or of another sweep),
+3 checkpointed (stopped by SIGTERM/SIGUSR1; run the same command again to resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m sweep", description="MPI parameter sweeps of the cluster-droplet solver.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run (or resume) a sweep: mpiexec -n N python -m sweep run SWEEP.toml --out F")
+    r.add_argument("sweep", help="the sweep file (TOML)")
+    r.add_argument("--out", required=True, help="the results file (HDF5); an existing one is resumed")
+    r.add_argument("--force", action="store_true",
+                   help="resume even if the file was written for another definition or solver version")
+    r.add_argument("--retry-failed", action="store_true", help="run failed and timed-out points again")
+    r.add_argument("--threads", type=int, default=1, help="numba threads per rank (default 1)")
+    r.add_argument("--grace", type=float, default=60.0,
+                   help="seconds in-flight points may take after SIGTERM/SIGUSR1 (default 60)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    t = sub.add_parser("table", help="print the results table")
+    t.add_argument("results")
+    t.add_argument("--csv", action="store_true", help="CSV on stdout")
+    t.add_argument("--all", action="store_true", help="every column (default: parameters and main figures)")
+    pl = sub.add_parser("plot", help="charts of the figures of merit and deposit pictures (PNG)")
+    pl.add_argument("results")
+    pl.add_argument("--out", required=True, help="folder for the PNG files")
+    pl.add_argument("--points", nargs="*", default=None,
+                    help="point ids (or indices) whose deposits to draw (default: a few)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .grid import SweepError
+
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            if args.threads < 1:
+                raise SweepError(f"--threads {args.threads}: allowed: >= 1")
+            if args.grace < 0:
+                raise SweepError(f"--grace {args.grace}: allowed: >= 0")
+            from .mpi import run_sweep
+
+            return run_sweep(args.sweep, args.out, force=args.force, retry_failed=args.retry_failed,
+                             threads=args.threads, progress=not args.quiet, grace=args.grace)
+        if args.command == "table":
+            return _table(args)
+        if args.command == "plot":
+            from .plot import plot_results
+
+            for path in plot_results(args.results, args.out, args.points):
+                print(path)
+            return 0
+    except SweepError as exc:
+        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
+        return 2
+    return 2
+
+
+MAIN_COLUMNS = ("index", "point_id", "seed", "status", "fom_deposition_fraction", "fom_mean_x", "fom_var_x",
+                "fom_mean_d", "fom_var_d", "fom_removed", "dep_count", "wall_time_s")
+
+
+def _table(args) -> int:
+    import pandas as pd
+
+    from .frame import load
+
+    frame = load(args.results)
+    if not args.all and not frame.empty:
+        params = [c for c in frame.columns if c not in MAIN_COLUMNS and (
+            c[:2] in ("E_", "B_") or c.startswith("restitution") or "." in c)]
+        cols = ["index", "point_id", *params, "seed"] + [c for c in MAIN_COLUMNS[3:]]
+        frame = frame[[c for c in cols if c in frame.columns]]
+    if args.csv:
+        frame.to_csv(sys.stdout, index=False)
+    else:
+        with pd.option_context("display.max_rows", None, "display.max_columns", None, "display.width", 200):
+            print(frame.to_string(index=False) if not frame.empty else "(no finished points yet)")
+    return 0

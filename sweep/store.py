@@ -1,0 +1,334 @@
+"""The sweep's HDF5 file: definition, provenance, one row per finished point, positions.
+
+Layout::
+
+    /                 attrs: format = "sweep-1", sweep_toml, name, fingerprint (the
+                      definition), code_version (solver version + git commit), created
+    /points           (P,) the planned points: point_id, index, seed, replica, params (JSON)
+    /results          (rows,) compound table, one row per finished attempt of a point:
+                      point_id, index, seed, replica, the axis parameters (E_x.. B_x..
+                      restitution_*, other axes by their dotted key), status (done |
+                      failed | timeout), message, attempts, version, rank, host,
+                      finished (unix time), the figures of merit (fom_*: remaining
+                      particles, dep_*: deposited), step statistics, overlaps, drift,
+                      wall_time_s
+    /attempts         (rows,) point_id, time, host, pid, rank: written BEFORE a point runs
+    /abandoned        point ids left in flight at a checkpoint (they did not kill anything)
+    /positions/<id>   (n, 3) final positions of a done point (m)
+    /runs             (runs,) JSON text per invocation: start, end, MPI size, hosts,
+                      job id, versions, command, outcome
+
+Rows are appended by one rank and the file is flushed after each append, so a sweep killed
+at any moment (kill -9, node failure, time limit) leaves a readable file holding every
+finished point (NOTES.md: 0 of 180 files killed this way were unreadable).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .grid import Point, Sweep, SweepError
+from .point import RESULT_FLOATS, code_version
+
+FORMAT = "sweep-1"
+STR = h5py.string_dtype()
+
+
+def _axis_columns(sweep: Sweep) -> list[tuple[str, object]]:
+    cols: list[tuple[str, object]] = []
+    for axis in sweep.axes:
+        if axis in ("E", "B"):
+            cols += [(f"{axis}_{c}", np.float64) for c in "xyz"]
+        elif axis == "restitution":
+            cols += [("restitution_law", "S8"), ("restitution_e0", np.float64),
+                     ("restitution_e_min", np.float64), ("restitution_v_star", np.float64)]
+        else:
+            values = [p.params.get(axis) for p in sweep.points]
+            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values if v is not None)
+            cols.append((axis, np.float64 if numeric else STR))
+    return cols
+
+
+def _axis_values(sweep: Sweep, point: Point, dtype: np.dtype) -> dict:
+    out = {}
+    for axis in sweep.axes:
+        value = point.params.get(axis)
+        if axis in ("E", "B"):
+            vec = value if value is not None else [math.nan] * 3
+            out.update({f"{axis}_{c}": float(v) for c, v in zip("xyz", vec, strict=True)})
+        elif axis == "restitution":
+            law = value or {"law": "", "e0": math.nan, "e_min": math.nan, "v_star": math.nan}
+            out.update({"restitution_law": law["law"].encode(), "restitution_e0": law["e0"],
+                        "restitution_e_min": law["e_min"], "restitution_v_star": law["v_star"]})
+        elif dtype[axis].kind == "f":
+            out[axis] = math.nan if value is None else float(value)
+        else:  # a column of mixed or non-numeric values: JSON text, "" where a point lacks it
+            out[axis] = "" if value is None else json.dumps(value)
+    return out
+
+
+def results_dtype(sweep: Sweep) -> np.dtype:
+    fields = [("point_id", "S16"), ("index", np.int64), ("seed", np.int64), ("replica", np.int64)]
+    fields += _axis_columns(sweep)
+    fields += [("status", "S8"), ("message", STR), ("attempts", np.int32), ("version", STR),
+               ("rank", np.int32), ("host", STR), ("finished", np.float64)]
+    fields += [(k, np.float64) for k in RESULT_FLOATS]
+    return np.dtype(fields)
+
+
+ATTEMPT_DTYPE = np.dtype([("point_id", "S16"), ("time", np.float64), ("host", STR), ("pid", np.int64),
+                          ("rank", np.int32)])
+POINT_DTYPE = np.dtype([("point_id", "S16"), ("index", np.int64), ("seed", np.int64),
+                        ("replica", np.int64), ("params", STR)])
+
+
+class Store:
+    """The results file of one sweep, opened by the writing rank only."""
+
+    def __init__(self, path: str | Path, sweep: Sweep, force: bool = False):
+        self.path = Path(path)
+        self.sweep = sweep
+        self.dtype = results_dtype(sweep)
+        exists = self.path.exists()
+        try:
+            self.file = h5py.File(self.path, "a" if exists else "w-")
+        except OSError as exc:
+            raise SweepError(f"results file '{self.path}': cannot open for writing ({exc})".replace(
+                "\n", " ")) from None
+        if exists and self.file.attrs.get("format") == FORMAT:
+            self._check_resume(force)
+        elif exists and len(self.file.keys()) > 0:
+            self.file.close()
+            raise SweepError(f"results file '{self.path}' exists and is not a sweep file; "
+                             f"choose another --out")
+        else:
+            self._create()
+
+    # ---------------------------------------------------------------- create / resume
+    def _create(self) -> None:
+        f = self.file
+        sw = self.sweep
+        f.attrs["format"] = FORMAT
+        f.attrs["name"] = sw.name
+        f.attrs["sweep_toml"] = sw.text
+        f.attrs["fingerprint"] = sw.fingerprint
+        f.attrs["code_version"] = code_version()
+        f.attrs["created"] = time.time()
+        pts = np.zeros(len(sw.points), POINT_DTYPE)
+        for k, p in enumerate(sw.points):
+            pts[k] = (p.id.encode(), p.index, p.seed, p.replica, json.dumps(p.params))
+        f.create_dataset("points", data=pts)
+        f.create_dataset("results", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(64,))
+        f.create_dataset("attempts", shape=(0,), maxshape=(None,), dtype=ATTEMPT_DTYPE, chunks=(256,))
+        f.create_dataset("runs", shape=(0,), maxshape=(None,), dtype=STR, chunks=(16,))
+        f.create_dataset("abandoned", shape=(0,), maxshape=(None,), dtype="S16", chunks=(64,))
+        f.create_group("positions")
+        f.flush()
+
+    def _check_resume(self, force: bool) -> None:
+        f = self.file
+        old_fp = f.attrs.get("fingerprint")
+        old_code = f.attrs.get("code_version")
+        problems = []
+        if old_fp != self.sweep.fingerprint:
+            problems.append("it was written for a different sweep definition")
+        if old_code != code_version():
+            problems.append(f"it was written by solver {old_code}, this is {code_version()}")
+        if problems and not force:
+            f.close()
+            raise SweepError(f"results file '{self.path}': refusing to resume: {'; '.join(problems)} "
+                             f"(use another --out, or --force to resume anyway)")
+        if f["results"].dtype != self.dtype:
+            f.close()
+            raise SweepError(f"results file '{self.path}': its results table has other columns; "
+                             f"use another --out")
+
+    # ---------------------------------------------------------------- queries
+    def latest_status(self) -> dict[str, str]:
+        res = self.file["results"]
+        out: dict[str, str] = {}
+        if res.shape[0]:
+            ids = res["point_id"]
+            status = res["status"]
+            for pid, st in zip(ids, status, strict=True):
+                out[pid.decode()] = st.decode()
+        return out
+
+    def attempts(self) -> dict[str, int]:
+        """Starts of each point that may have killed its process (abandoned ones at a
+        checkpoint do not count)."""
+        att = self.file["attempts"]
+        out: dict[str, int] = {}
+        if att.shape[0]:
+            for pid in att["point_id"]:
+                key = pid.decode()
+                out[key] = out.get(key, 0) + 1
+        for pid in self.file["abandoned"][()]:
+            key = pid.decode()
+            out[key] = out.get(key, 0) - 1
+        return out
+
+    def wall_times(self) -> dict[str, float]:
+        res = self.file["results"]
+        if not res.shape[0]:
+            return {}
+        return {pid.decode(): float(w) for pid, w in zip(res["point_id"], res["wall_time_s"], strict=True)}
+
+    # ---------------------------------------------------------------- appends (each flushed)
+    def _append(self, name: str, row) -> None:
+        ds = self.file[name]
+        n = ds.shape[0]
+        ds.resize((n + 1,))
+        ds[n] = row
+        self.file.flush()
+
+    def record_attempt(self, point: Point, rank: int, host: str, pid: int) -> None:
+        self._append("attempts", np.array((point.id.encode(), time.time(), host, pid, rank), ATTEMPT_DTYPE))
+
+    def record_abandoned(self, point: Point) -> None:
+        self._append("abandoned", point.id.encode())
+
+    def write_row(self, point: Point, row: dict, positions, rank: int, host: str, attempts: int) -> None:
+        if positions is not None:
+            group = self.file["positions"]
+            if point.id in group:
+                del group[point.id]
+            group.create_dataset(point.id, data=np.asarray(positions, float))
+        rec = np.zeros((), self.dtype)
+        rec["point_id"] = point.id.encode()
+        rec["index"] = point.index
+        rec["seed"] = point.seed
+        rec["replica"] = point.replica
+        for key, value in _axis_values(self.sweep, point, self.dtype).items():
+            rec[key] = value
+        rec["status"] = row["status"].encode()
+        rec["message"] = row["message"]
+        rec["attempts"] = attempts
+        rec["version"] = row["version"]
+        rec["rank"] = rank
+        rec["host"] = host
+        rec["finished"] = time.time()
+        for key in RESULT_FLOATS:
+            rec[key] = row.get(key, math.nan)
+        self._append("results", rec)
+
+    def begin_run(self, info: dict) -> None:
+        self._run_info = {"start": time.time(), "host": socket.gethostname(), "pid": os.getpid(), **info}
+        self._append("runs", json.dumps(self._run_info))
+        self._run_index = self.file["runs"].shape[0] - 1
+
+    def end_run(self, outcome: str, extra: dict | None = None) -> None:
+        info = {**getattr(self, "_run_info", {}), "end": time.time(), "outcome": outcome, **(extra or {})}
+        if hasattr(self, "_run_index"):
+            self.file["runs"][self._run_index] = json.dumps(info)
+            self.file.flush()
+
+    def close(self) -> None:
+        try:
+            self.file.flush()
+            self.file.close()
+        except Exception:  # noqa: BLE001 - closing twice or after a failure
+            pass
+
+
+# ---------------------------------------------------------------- the project's own lock
+
+
+def _process_state(pid: int) -> str | None:
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text.rsplit(")", 1)[1].split()[0]
+
+
+def _process_start(pid: int) -> str | None:
+    """The start time of a process (clock ticks since boot, Linux), to detect pid reuse."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text.rsplit(")", 1)[1].split()[19]
+
+
+class LockFile:
+    """``<results>.lock``, created exclusively, naming host, pid and job id.
+
+    Works where HDF5's own file locking is off (``HDF5_USE_FILE_LOCKING=FALSE``, common on
+    Lustre and NFS). A lock left by a dead process on this host, or by a Slurm job that no
+    longer runs, is stale and taken over; any other lock refuses the second writer.
+    """
+
+    def __init__(self, results_path: str | Path):
+        self.path = Path(str(results_path) + ".lock")
+        self.held = False
+
+    def _info(self) -> dict:
+        return {"host": socket.gethostname(), "pid": os.getpid(), "start": _process_start(os.getpid()),
+                "job_id": os.environ.get("SLURM_JOB_ID", ""), "time": time.time()}
+
+    def _stale(self, info: dict) -> str | None:
+        if info.get("host") == socket.gethostname():
+            pid = int(info.get("pid", -1))
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return f"process {pid} on this host is gone"
+            except (PermissionError, ValueError, OverflowError):
+                return None
+            state = _process_state(pid)
+            if state == "Z":  # killed, not yet reaped (in containers nobody may reap it)
+                return f"process {pid} on this host is dead (zombie)"
+            if info.get("start") and _process_start(pid) not in (None, info["start"]):
+                return f"process {pid} is another process now (pid reused)"
+            return None
+        job = info.get("job_id")
+        if job:
+            import shutil
+            import subprocess
+
+            if shutil.which("squeue"):
+                try:
+                    out = subprocess.run(["squeue", "-h", "-j", str(job), "-o", "%T"], capture_output=True,
+                                         text=True, timeout=20)
+                except (OSError, subprocess.SubprocessError):
+                    return None
+                if out.returncode != 0 or not out.stdout.strip():
+                    return f"Slurm job {job} no longer runs"
+        return None
+
+    def acquire(self) -> None:
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    info = json.loads(self.path.read_text() or "{}")
+                except (OSError, ValueError):
+                    info = {}
+                reason = self._stale(info)
+                if reason is None:
+                    raise SweepError(
+                        f"results file is in use: lock {self.path} held by host {info.get('host')}, pid "
+                        f"{info.get('pid')}, job {info.get('job_id') or '-'}; if that run is gone, delete "
+                        f"the lock file") from None
+                self.path.unlink(missing_ok=True)
+                continue
+            with os.fdopen(fd, "w") as fh:
+                json.dump(self._info(), fh)
+            self.held = True
+            return
+        raise SweepError(f"could not take the lock {self.path}")
+
+    def release(self) -> None:
+        if self.held:
+            self.path.unlink(missing_ok=True)
+            self.held = False
