@@ -164,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
         numpy_ns = row.get("numpy_ns_per_pair")
         numpy_txt = f"{numpy_ns:8.1f}" if isinstance(numpy_ns, float) else "  skipped"
         print(f"  N = {n:5}: solver {row['kernel_ns_per_pair']:6.3f}   REBOUND basic "
-              f"{row['rebound_ns_per_pair']:6.3f} ({row['rebound_ns_per_pair'] / row['kernel_ns_per_pair']:.1f}x)"
+              f"{row['rebound_ns_per_pair']:6.3f} "
+              f"({row['rebound_ns_per_pair'] / row['kernel_ns_per_pair']:.1f}x)"
               f"   NumPy {numpy_txt}")
     print(f"cluster-impact, E = (1000, 0, 0), {duration:g} s simulated:")
     for label, row in (("default", default), ("paper-literal", paper)):

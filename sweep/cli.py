@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m sweep", description="MPI parameter sweeps of the cluster-droplet solver.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    r = sub.add_parser("run", help="run (or resume) a sweep: mpiexec -n N python -m sweep run SWEEP.toml --out F")
+    r = sub.add_parser("run", help="run or resume a sweep (mpiexec -n N python -m sweep run SWEEP --out F)")
     r.add_argument("sweep", help="the sweep file (TOML)")
     r.add_argument("--out", required=True, help="the results file (HDF5); an existing one is resumed")
     r.add_argument("--force", action="store_true",

@@ -401,7 +401,8 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
           hosts) -> int:
     progress = Progress(len(sweep.points), already, show)
     coord = _Coordinator(sweep, store, order, attempts, progress, grace)
-    store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts), "job_id": os.environ.get("SLURM_JOB_ID", ""),
+    store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts),
+                     "job_id": os.environ.get("SLURM_JOB_ID", ""),
                      "command": " ".join(sys.argv), "code_version": code_version(),
                      **_library_versions(), "planned": len(order), "already_done": already})
 

@@ -52,7 +52,8 @@ def _axis_columns(sweep: Sweep) -> list[tuple[str, object]]:
                      ("restitution_e_min", np.float64), ("restitution_v_star", np.float64)]
         else:
             values = [p.params.get(axis) for p in sweep.points]
-            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values if v is not None)
+            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                          for v in values if v is not None)
             cols.append((axis, np.float64 if numeric else STR))
     return cols
 

@@ -21,7 +21,8 @@ from sweep.grid import SweepError, load_sweep, parse_sweep
 from sweep.mpi import launch_problem
 
 ROOT = Path(__file__).resolve().parents[1]
-MPIEXEC = shutil.which("mpiexec", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+SEARCH = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
+MPIEXEC = shutil.which("mpiexec", path=SEARCH)
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 for key in ("SLURM_NTASKS", "SLURM_STEP_NUM_TASKS", "SLURM_PROCID", "SLURM_JOB_ID", "PMI_SIZE"):
     ENV.pop(key, None)
@@ -63,8 +64,8 @@ def launch(args: list[str], ranks: int = 2, timeout: int = 180, env: dict | None
         cmd += [MPIEXEC, "-n", str(ranks)]
     cmd += [sys.executable, "-m", "sweep", *args]
     if not wait:  # in its own process group, so the whole launch can be signalled
-        return subprocess.Popen(cmd, env=env or ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
+        return subprocess.Popen(cmd, env=env or ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
     return subprocess.run(cmd, env=env or ENV, capture_output=True, text=True, timeout=timeout + 10)
 
 
@@ -209,7 +210,8 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path, slow_reference):
 
 
 def test_failing_point_is_recorded_and_the_rest_complete(tmp_path):
-    text = SMALL.replace('[grid]\nE = [0, 1000, 10000]\nrestitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]',
+    grid = '[grid]\nE = [0, 1000, 10000]\nrestitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]'
+    text = SMALL.replace(grid,
                          '[[points]]\nE = 1000\n[[points]]\nE = 10\n"integrator.method" = "fixed-phi"\n'
                          '"integrator.dt0" = 0.5\n[[points]]\nE = 0\n')
     spec = write(tmp_path, text)
@@ -272,7 +274,8 @@ def test_concurrent_writer_is_refused(tmp_path, file_locking):
         holder.kill()
         holder.wait()
     # the holder is gone: its lock is stale and is taken over
-    proc = launch(["run", str(spec), "--out", str(out)], ranks=0, env={**ENV, "HDF5_USE_FILE_LOCKING": file_locking})
+    proc = launch(["run", str(spec), "--out", str(out)], ranks=0,
+                  env={**ENV, "HDF5_USE_FILE_LOCKING": file_locking})
     assert proc.returncode == 0, proc.stderr
     assert not (tmp_path / "c.h5.lock").exists()
 
@@ -349,7 +352,8 @@ def test_invalid_sweep_files_are_refused(tmp_path, text, message):
 
 
 def test_unplaceable_base_scene_is_refused_before_running(tmp_path):
-    text = SMALL.replace('"particles.count" = 40', '"particles.count" = 4000\n"particles.max_attempts" = 2000')
+    text = SMALL.replace('"particles.count" = 40',
+                         '"particles.count" = 4000\n"particles.max_attempts" = 2000')
     spec = write(tmp_path, text)
     proc = launch(["run", str(spec), "--out", str(tmp_path / "x.h5")], ranks=0)
     assert proc.returncode == 2 and "random sequential addition" in proc.stderr
