@@ -29,6 +29,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, default=1, help="numba threads per rank (default 1)")
     r.add_argument("--grace", type=float, default=60.0,
                    help="seconds in-flight points may take after SIGTERM/SIGUSR1 (default 60)")
+    r.add_argument("--flush-interval", type=float, default=None, metavar="SECONDS",
+                   help="write and flush results at most this often (default: every row up to 64 "
+                        "ranks, every second above)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     t = sub.add_parser("table", help="print the results table")
     t.add_argument("results")
@@ -54,8 +57,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise SweepError(f"--grace {args.grace}: allowed: >= 0")
             from .mpi import run_sweep
 
+            if args.flush_interval is not None and args.flush_interval < 0:
+                raise SweepError(f"--flush-interval {args.flush_interval}: allowed: >= 0")
             return run_sweep(args.sweep, args.out, force=args.force, retry_failed=args.retry_failed,
-                             threads=args.threads, progress=not args.quiet, grace=args.grace)
+                             threads=args.threads, progress=not args.quiet, grace=args.grace,
+                             flush_interval=args.flush_interval)
         if args.command == "table":
             return _table(args)
         if args.command == "plot":

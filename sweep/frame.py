@@ -48,6 +48,15 @@ def _column(values: np.ndarray):
 
 
 def positions(path: str | Path, point_id: str) -> np.ndarray:
-    """Final positions (n, 3) of a done point."""
+    """Final positions (n, 3) in m of a done point (its latest row)."""
     with h5py.File(path, "r", locking=False) as f:
-        return f["positions"][point_id][()]
+        res = f["results"]
+        ids = res["point_id"]
+        rows = np.nonzero(ids == point_id.encode())[0]
+        if rows.size == 0:
+            raise SweepError(f"point '{point_id}' is not in {path}")
+        rec = res[int(rows[-1])]
+        if rec["status"] != b"done":
+            raise SweepError(f"point '{point_id}' is not done (status {rec['status'].decode()})")
+        start, count = int(rec["positions_offset"]), int(rec["positions_count"])
+        return f["positions"][start:start + count]

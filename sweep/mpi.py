@@ -33,6 +33,7 @@ from .store import LockFile, Store
 EXIT_OK, EXIT_FAILED_POINTS, EXIT_REFUSED, EXIT_CHECKPOINT = 0, 1, 2, 3
 TAG_READY, TAG_WORK, TAG_STOP, TAG_BEAT = 11, 12, 13, 14
 HEARTBEAT_EVERY = 10.0
+BATCH_ABOVE_RANKS = 64
 HEARTBEAT_LOST = 120.0
 POISON_ATTEMPTS = 2
 
@@ -225,7 +226,8 @@ def _run(sweep: Sweep, index: int):
 
 
 def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool = False,
-              threads: int = 1, progress: bool = True, grace: float = 60.0, only: int | None = None) -> int:
+              threads: int = 1, progress: bool = True, grace: float = 60.0, only: int | None = None,
+              flush_interval: float | None = None) -> int:
     comm = _comm()
     size = comm.Get_size() if comm is not None else 1
     rank = comm.Get_rank() if comm is not None else 0
@@ -259,6 +261,11 @@ def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool
             _check_base(sweep)
             lock.acquire()
             store = Store(out, sweep, force=force)
+            # batch the writes only where one writer could not keep up with every rank; after
+            # an unclean end write each attempt at once, so the poison rule sees every start
+            auto = 0.0 if size <= BATCH_ABOVE_RANKS else 1.0
+            interval = auto if flush_interval is None else flush_interval
+            store.flush_interval = 0.0 if store.last_run_unclean() else interval
             order, attempts, already = _plan(sweep, store, retry_failed, only)
         except SweepError as exc:
             plan_ok, message = False, str(exc)
@@ -373,6 +380,10 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
                 comm.send(nxt, dest=source, tag=TAG_WORK)
             continue
         time.sleep(0.002)
+        if coord.store is not None and coord.store.flush_interval > 0:
+            with coord.lock:
+                if coord.store is not None:
+                    coord.store.maybe_flush()
         for source, (host, pid) in list(waiting.items()):
             nxt = coord.next_point(source, host, pid)
             if nxt == coord.WAIT:

@@ -75,14 +75,15 @@ def plot_results(path: str | Path, out: str | Path, points: list[str] | None = N
     written.append(target)
 
     chosen = _choose(done, points)
-    with h5py.File(path, "r") as f:
+    with h5py.File(path, "r", locking=False) as f:
         d_tar = float(done["fom_d_tar"].iloc[0]) if "fom_d_tar" in done else 2.0
         n = len(chosen)
         cols = min(n, 3)
         rows = (n + cols - 1) // cols
         fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.4 * rows), squeeze=False)
         for ax, (_, row) in zip(axes.flat, chosen.iterrows(), strict=False):
-            pos = f["positions"][row["point_id"]][()]
+            start, count = int(row["positions_offset"]), int(row["positions_count"])
+            pos = f["positions"][start:start + count]
             sc = ax.scatter(pos[:, 1], pos[:, 2], c=pos[:, 0], s=6, cmap="viridis")
             ax.add_patch(plt.Circle((0, 0), d_tar, fill=False, ls="--", color="k", lw=0.8))
             ax.set_aspect("equal")

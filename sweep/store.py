@@ -14,7 +14,9 @@ Layout::
                       wall_time_s
     /attempts         (rows,) point_id, time, host, pid, rank: written BEFORE a point runs
     /abandoned        point ids left in flight at a checkpoint (they did not kill anything)
-    /positions/<id>   (n, 3) final positions of a done point (m)
+    /positions        (M, 3) final positions of the done points, concatenated (m); a row's
+                      positions_offset and positions_count select its slice
+                      (``sweep.positions(path, point_id)``)
     /runs             (runs,) JSON text per invocation: start, end, MPI size, hosts,
                       job id, versions, command, outcome
 
@@ -80,7 +82,8 @@ def results_dtype(sweep: Sweep) -> np.dtype:
     fields = [("point_id", "S16"), ("index", np.int64), ("seed", np.int64), ("replica", np.int64)]
     fields += _axis_columns(sweep)
     fields += [("status", "S8"), ("message", STR), ("attempts", np.int32), ("version", STR),
-               ("rank", np.int32), ("host", STR), ("finished", np.float64)]
+               ("rank", np.int32), ("host", STR), ("finished", np.float64),
+               ("positions_offset", np.int64), ("positions_count", np.int64)]
     fields += [(k, np.float64) for k in RESULT_FLOATS]
     return np.dtype(fields)
 
@@ -131,7 +134,8 @@ class Store:
         f.create_dataset("attempts", shape=(0,), maxshape=(None,), dtype=ATTEMPT_DTYPE, chunks=(256,))
         f.create_dataset("runs", shape=(0,), maxshape=(None,), dtype=STR, chunks=(16,))
         f.create_dataset("abandoned", shape=(0,), maxshape=(None,), dtype="S16", chunks=(64,))
-        f.create_group("positions")
+        f.create_dataset("positions", shape=(0, 3), maxshape=(None, 3), dtype=np.float64,
+                         chunks=(8192, 3))
         f.flush()
 
     def _check_resume(self, force: bool) -> None:
@@ -154,6 +158,7 @@ class Store:
 
     # ---------------------------------------------------------------- queries
     def latest_status(self) -> dict[str, str]:
+        self.maybe_flush(force=True)
         res = self.file["results"]
         out: dict[str, str] = {}
         if res.shape[0]:
@@ -183,27 +188,76 @@ class Store:
             return {}
         return {pid.decode(): float(w) for pid, w in zip(res["point_id"], res["wall_time_s"], strict=True)}
 
-    # ---------------------------------------------------------------- appends (each flushed)
+    # ---------------------------------------------------------------- appends
+    # Rows, attempts and positions are buffered and written together by ``flush``; with
+    # ``flush_interval = 0`` (the default) every append is written and flushed at once.
+    # Large jobs batch them (one write per interval) so the writing rank keeps up with
+    # thousands of ranks; a kill then loses at most the last interval's rows (they are
+    # computed again on resume).
+    flush_interval = 0.0
+
+    def _pending(self) -> dict:
+        if not hasattr(self, "_buffers"):
+            self._buffers = {"results": [], "attempts": [], "abandoned": [], "positions": []}
+            self._last_flush = time.time()
+        return self._buffers
+
     def _append(self, name: str, row) -> None:
-        ds = self.file[name]
-        n = ds.shape[0]
-        ds.resize((n + 1,))
-        ds[n] = row
+        self._pending()[name].append(row)
+        self.maybe_flush()
+
+    def maybe_flush(self, force: bool = False) -> None:
+        pending = self._pending()
+        if not any(pending.values()):
+            return
+        if force or self.flush_interval <= 0 or time.time() - self._last_flush >= self.flush_interval:
+            self.flush()
+
+    def flush(self) -> None:
+        pending = self._pending()
+        if pending["positions"]:
+            blocks = pending["positions"]
+            ds = self.file["positions"]
+            n = ds.shape[0]
+            data = np.concatenate(blocks)
+            ds.resize((n + data.shape[0], 3))
+            ds[n:] = data
+        for name in ("attempts", "abandoned", "results"):
+            rows = pending[name]
+            if not rows:
+                continue
+            ds = self.file[name]
+            n = ds.shape[0]
+            block = np.empty(len(rows), dtype=ds.dtype)
+            for k, r in enumerate(rows):
+                block[k] = r
+            ds.resize((n + len(rows),))
+            ds[n:] = block
+        for rows in pending.values():
+            rows.clear()
+        self._positions_end = self.file["positions"].shape[0]
         self.file.flush()
+        self._last_flush = time.time()
 
     def record_attempt(self, point: Point, rank: int, host: str, pid: int) -> None:
-        self._append("attempts", np.array((point.id.encode(), time.time(), host, pid, rank), ATTEMPT_DTYPE))
+        self._append("attempts", (point.id.encode(), time.time(), host, pid, rank))
 
     def record_abandoned(self, point: Point) -> None:
         self._append("abandoned", point.id.encode())
 
     def write_row(self, point: Point, row: dict, positions, rank: int, host: str, attempts: int) -> None:
+        pending = self._pending()
+        if not hasattr(self, "_positions_end"):
+            self._positions_end = self.file["positions"].shape[0]
+        offset = self._positions_end + sum(b.shape[0] for b in pending["positions"])
+        count = 0
         if positions is not None:
-            group = self.file["positions"]
-            if point.id in group:
-                del group[point.id]
-            group.create_dataset(point.id, data=np.asarray(positions, float))
+            block = np.asarray(positions, float).reshape(-1, 3)
+            pending["positions"].append(block)
+            count = block.shape[0]
         rec = np.zeros((), self.dtype)
+        rec["positions_offset"] = offset
+        rec["positions_count"] = count
         rec["point_id"] = point.id.encode()
         rec["index"] = point.index
         rec["seed"] = point.seed
@@ -223,10 +277,21 @@ class Store:
 
     def begin_run(self, info: dict) -> None:
         self._run_info = {"start": time.time(), "host": socket.gethostname(), "pid": os.getpid(), **info}
-        self._append("runs", json.dumps(self._run_info))
-        self._run_index = self.file["runs"].shape[0] - 1
+        ds = self.file["runs"]
+        self._run_index = ds.shape[0]
+        ds.resize((self._run_index + 1,))
+        ds[self._run_index] = json.dumps(self._run_info)
+        self.file.flush()
+
+    def last_run_unclean(self) -> bool:
+        """Whether the previous invocation ended without closing (killed, node lost)."""
+        ds = self.file["runs"]
+        if not ds.shape[0]:
+            return False
+        return "end" not in json.loads(ds[ds.shape[0] - 1])
 
     def end_run(self, outcome: str, extra: dict | None = None) -> None:
+        self.maybe_flush(force=True)
         info = {**getattr(self, "_run_info", {}), "end": time.time(), "outcome": outcome, **(extra or {})}
         if hasattr(self, "_run_index"):
             self.file["runs"][self._run_index] = json.dumps(info)
@@ -234,6 +299,7 @@ class Store:
 
     def close(self) -> None:
         try:
+            self.maybe_flush(force=True)
             self.file.flush()
             self.file.close()
         except Exception:  # noqa: BLE001 - closing twice or after a failure

@@ -84,7 +84,9 @@ def kill_job(proc: subprocess.Popen, sig: int) -> None:
 
 def table(path: Path) -> pd.DataFrame:
     frame = sweep.load(path)
-    drop = ["rank", "host", "finished", "wall_time_s", "attempts", "message"]
+    # what legitimately differs between runs: who computed a point, when, where its
+    # positions landed in the file
+    drop = ["rank", "host", "finished", "wall_time_s", "attempts", "message", "positions_offset"]
     return frame.drop(columns=drop).sort_values("point_id").reset_index(drop=True)
 
 
@@ -113,11 +115,11 @@ def test_two_rank_sweep_end_to_end(two_rank_run):
     assert set(frame["rank"]) == {0, 1}  # the writing rank computes too
     with h5py.File(tmp / "r.h5", "r") as f:
         assert f.attrs["sweep_toml"] == spec.read_text()
-        assert len(f["positions"]) == 12
-        assert f["positions"][frame["point_id"][0]].shape == (40, 3)
+        assert f["positions"].shape == (12 * 40, 3)
         run = json.loads(f["runs"][0])
         assert run["mpi_size"] == 2 and run["outcome"] == "completed" and run["numba"]
         assert run["code_version"] and "git" not in run["code_version"]
+    assert sweep.positions(tmp / "r.h5", frame["point_id"][0]).shape == (40, 3)
     # figures of merit recomputable from the stored positions
     from solver.fom import figures_of_merit
 
@@ -377,3 +379,13 @@ def test_field_axes_as_magnitudes_or_vectors():
     assert s.points[0].overrides["field.B"] == [0.0, 0.0, 4.0]
     with pytest.raises(SweepError, match="seeds"):
         parse_sweep({"sweep": {"base": "cluster-impact"}, "grid": {"seed": [1]}})
+
+
+def test_batched_flushes_give_the_same_table(tmp_path, two_rank_run):
+    ref_tmp, spec, _ = two_rank_run
+    out = tmp_path / "b.h5"
+    proc = launch(["run", str(spec), "--out", str(out), "--flush-interval", "0.5"])
+    assert proc.returncode == 0, proc.stderr
+    pd.testing.assert_frame_equal(table(ref_tmp / "r.h5"), table(out))
+    with h5py.File(out, "r") as f:
+        assert f["attempts"].shape[0] == 12 and f["positions"].shape == (12 * 40, 3)
