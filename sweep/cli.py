@@ -42,6 +42,18 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, help="folder for the PNG files")
     pl.add_argument("--points", nargs="*", default=None,
                     help="point ids (or indices) whose deposits to draw (default: a few)")
+    su = sub.add_parser("submit", help="render a Slurm batch script for a sweep and sbatch it")
+    su.add_argument("sweep", help="the sweep file (TOML)")
+    su.add_argument("--out", required=True, help="the results file (HDF5)")
+    su.add_argument("--nodes", type=int, default=1)
+    su.add_argument("--ntasks-per-node", type=int, default=2)
+    su.add_argument("--time", default="01:00:00", help="time limit HH:MM:SS (or D-HH:MM:SS)")
+    su.add_argument("--partition", default=None)
+    su.add_argument("--account", default=None)
+    su.add_argument("--job-name", default=None)
+    su.add_argument("--requeue", action="store_true",
+                    help="checkpoint before the time limit and requeue until the sweep is complete")
+    su.add_argument("--dry-run", action="store_true", help="print the script, do not submit")
     return p
 
 
@@ -70,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
             for path in plot_results(args.results, args.out, args.points):
                 print(path)
             return 0
+        if args.command == "submit":
+            from .submit import submit
+
+            return submit(args)
     except SweepError as exc:
         print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
