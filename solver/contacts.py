@@ -320,8 +320,9 @@ class ContactSolver:
         used2, ok2 = kc.sequential_impulses(ci, cj, nrm, target, mu, state.inv_mass, U2, pn_load, pt_load,
                                             load_passes, law.pass_tolerance, law.relaxation, v_tol)
         return {"ci": ci, "cj": cj, "keys": keys, "known": known, "pos": pos, "gap": gap,
-                "closing": closing, "approach": approach, "impact": impact, "mu": mu, "was": was,
-                "radius_pair": None, "pn_imp": pn_imp, "pt_imp": pt_imp, "pn_load": pn_load,
+                "closing": closing, "approach": approach, "impact": impact, "target": target, "mu": mu,
+                "was": was,
+                "pn_imp": pn_imp, "pt_imp": pt_imp, "pn_load": pn_load,
                 "pt_load": pt_load, "U": U, "U0": U0, "U_end": U2, "passes": used1 + used2,
                 "capped": int(not ok1) + int(not ok2), "recall": recall}
 
@@ -335,7 +336,7 @@ class ContactSolver:
         step.passes = sol["passes"]
         step.capped = sol["capped"]
         impact = sol["impact"]
-        step.impacts = int(np.count_nonzero(impact))
+        step.impacts = int(np.count_nonzero(impact & (sol["target"] < 0.0)))  # those that rebound
         mu, was, recall = sol["mu"], sol["was"], sol["recall"]
         total_n = sol["pn_imp"] + sol["pn_load"]
         total_t = np.sqrt(((sol["pt_imp"] + sol["pt_load"]) ** 2).sum(axis=0))

@@ -206,11 +206,13 @@ def near_field_accel(R: np.ndarray, masses: np.ndarray, alpha1: float, beta1: fl
 
 
 def cluster(positions, velocities, masses, charges, law: dict, E, B, t_end: float,
-            epsilon: float = 1e-9, samples: int = 20) -> dict:
+            epsilon: float = 1e-9, samples: int = 20, fixed_dt: float | None = None) -> dict:
     """A contact-free cluster under the near-field law and q (E + v x B), by IAS15.
 
-    Returns the final positions/velocities (N, 3), the smallest pair distance seen at
-    ``samples`` times (m), the wall time and REBOUND's step count.
+    ``fixed_dt``: IAS15 at that constant step (epsilon = 0) instead of adaptive steps, a
+    different path to the same answer (used to confirm the reference). Returns the final
+    positions/velocities (N, 3), the smallest pair distance seen at ``samples`` times (m),
+    the wall time and REBOUND's step count.
     """
     m = np.asarray(masses, float)
     q = np.asarray(charges, float)
@@ -223,7 +225,9 @@ def cluster(positions, velocities, masses, charges, law: dict, E, B, t_end: floa
         return acc + (q[:, None] * (E[None, :] + np.cross(V, B))) / m[:, None]
 
     t0 = time.perf_counter()
-    sim = _simulation(positions, velocities, m, accel, epsilon)
+    sim = _simulation(positions, velocities, m, accel, 0.0 if fixed_dt else epsilon)
+    if fixed_dt:
+        sim.dt = fixed_dt
     dmin = math.inf
     for t in np.linspace(0.0, t_end, samples + 1)[1:]:
         sim.integrate(float(t), exact_finish_time=1)

@@ -10,7 +10,7 @@ stops the slip is J_stick = mu w; by hand, the pair sticks iff J_stick <= mu_s P
 w <= mu_s (1 + e) c (0.56 m/s at c = 2 m/s, e = 0.4, mu_s = 0.2), and then leaves with
 equal tangential velocities; otherwise it slips with the impulse mu_d P (mu_d = 0.1)
 against w. Checked at w = 0.5x and 2x that threshold, for a sphere pair and for the
-wall (mu = m_i). The spheres start touching (gap 1e-6 radii, inside the contact skin)
+wall (mu = m_i), and at 0.9x and 1.1x. The spheres start touching (gap 1e-6 radii, inside the contact skin)
 so the normal is exactly x when the impact is resolved.
 
 Tolerances: no smooth force acts, so the post-impact velocities are one algebraic
@@ -129,7 +129,7 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
     threshold = MU_S * (1 + law(c)) * c
     cr.data["stick_threshold_w"] = threshold
     for partner in ("sphere", "wall"):
-        for factor in (0.5, 2.0):
+        for factor in (0.5, 0.9, 1.1, 2.0):
             w = factor * threshold
             d = oblique_run(partner, w, c, overrides)
             ref = d["ref"]
