@@ -13,15 +13,17 @@ import sys
 from pathlib import Path
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports bad arguments in one 'error:' line with exit status 2."""
+
+    def error(self, message: str) -> None:
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(2)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m solver", description="Charged cluster-droplet impact simulator.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = OneLineParser(prog="python -m solver", description="Charged cluster-droplet impact simulator.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run a scene (a TOML file or a preset name)")
     r.add_argument("scene", help="scene file or preset name (see 'python -m solver scenes')")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",

@@ -10,16 +10,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        sys.stderr.write(f"error: {message}\n")
-        raise SystemExit(2)
+from solver.cli import OneLineParser
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m sweep", description="MPI parameter sweeps of the cluster-droplet solver.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = OneLineParser(prog="python -m sweep", description="MPI parameter sweeps of the droplet solver.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run or resume a sweep (mpiexec -n N python -m sweep run SWEEP --out F)")
     r.add_argument("sweep", help="the sweep file (TOML)")
     r.add_argument("--out", required=True, help="the results file (HDF5); an existing one is resumed")

@@ -309,21 +309,23 @@ class Store:
 # ---------------------------------------------------------------- the project's own lock
 
 
-def _process_state(pid: int) -> str | None:
+def _proc_stat(pid: int) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the command name (Linux), or None."""
     try:
-        text = Path(f"/proc/{pid}/stat").read_text()
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except OSError:
         return None
-    return text.rsplit(")", 1)[1].split()[0]
+
+
+def _process_state(pid: int) -> str | None:
+    stat = _proc_stat(pid)
+    return stat[0] if stat else None
 
 
 def _process_start(pid: int) -> str | None:
-    """The start time of a process (clock ticks since boot, Linux), to detect pid reuse."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return text.rsplit(")", 1)[1].split()[19]
+    """The start time of a process (clock ticks since boot), to detect pid reuse."""
+    stat = _proc_stat(pid)
+    return stat[19] if stat else None
 
 
 class LockFile:

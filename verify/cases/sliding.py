@@ -84,6 +84,11 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
         for v0 in SPEEDS:
             d = run_one(E, v0, overrides)
             cr.data[f"E={E:g}, v0={v0:g}"] = _summary(d)
+            m = d["measured"]
+            pick = np.unique(np.linspace(0, len(m["t"]) - 1, min(len(m["t"]), 150)).astype(int))
+            cr.data[f"E={E:g}, v0={v0:g}"]["trace"] = {
+                "t": m["t"][pick], "s": m["s"][pick], "stop_time": d["exact"]["stop_time"],
+                "distance": d["exact"]["distance"]}
             cr.rows.extend(_rows(d))
     cr.notes.append("s(t) error: max over the run's steps of |s - s_exact| divided by the exact stop distance.")
     return cr

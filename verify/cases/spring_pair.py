@@ -93,5 +93,8 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
                 section="8.2", rebound=r["comes_back"] if r else None),
         ]
         cr.data[label] = {"spring_force": d["spring_force"], "static_limit": d["static_limit"],
-                          "warnings": d["warnings"], "steps": d["steps"]}
+                          "warnings": d["warnings"], "steps": d["steps"], "mu_d": mu_d, "mu_s": mu_s,
+                          "trace": {"t": m["t"], "u": m["u"], "stop_time": ref["stop_time"],
+                                    "u_max": ref["u_max"], "comes_back": ref["comes_back"],
+                                    "came_back": m["came_back"]}}
     return cr
