@@ -49,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     su.add_argument("--job-name", default=None)
     su.add_argument("--requeue", action="store_true",
                     help="checkpoint before the time limit and requeue until the sweep is complete")
+    su.add_argument("--python", default=None,
+                    help="the interpreter the job runs (default: the one running this command)")
     su.add_argument("--dry-run", action="store_true", help="print the script, do not submit")
     return p
 

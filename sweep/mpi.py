@@ -231,6 +231,12 @@ def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool
     comm = _comm()
     size = comm.Get_size() if comm is not None else 1
     rank = comm.Get_rank() if comm is not None else 0
+    # A stop request can come while the sweep still loads, plans or compiles (a minute on a
+    # cold cache): remember it from now on (after MPI's own handlers are installed), and let
+    # the lead act on it as soon as it starts handing out points.
+    early_stop: list[str] = []
+    for sig in (signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(sig, lambda signum, frame: early_stop.append(signal.Signals(signum).name))
 
     def refuse(message: str) -> int:
         if rank == 0:
@@ -289,7 +295,8 @@ def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool
     try:
         if rank != 0:
             return _worker(comm, sweep)
-        return _lead(comm, sweep, store, lock, order, attempts, already, size, progress, grace, hosts)
+        return _lead(comm, sweep, store, lock, order, attempts, already, size, progress, grace, hosts,
+                     early_stop)
     except Exception as exc:  # an internal error must not leave the other ranks waiting
         import traceback
 
@@ -409,7 +416,7 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
 
 
 def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, size, show, grace,
-          hosts) -> int:
+          hosts, early_stop=()) -> int:
     progress = Progress(len(sweep.points), already, show)
     coord = _Coordinator(sweep, store, order, attempts, progress, grace)
     store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts),
@@ -421,6 +428,8 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
         coord.request_stop(f"received {signal.Signals(signum).name}")
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGUSR1, signal.SIGINT)}
+    if early_stop:
+        coord.request_stop(f"received SIG{early_stop[0]} while starting")
     server = None
     if comm is not None and size > 1:
         server = threading.Thread(target=_serve, args=(comm, coord, size - 1), daemon=True)

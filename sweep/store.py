@@ -342,7 +342,8 @@ class LockFile:
 
     def _info(self) -> dict:
         return {"host": socket.gethostname(), "pid": os.getpid(), "start": _process_start(os.getpid()),
-                "job_id": os.environ.get("SLURM_JOB_ID", ""), "time": time.time()}
+                "job_id": os.environ.get("SLURM_JOB_ID", ""),
+                "restart": os.environ.get("SLURM_RESTART_COUNT", "0"), "time": time.time()}
 
     def _stale(self, info: dict) -> str | None:
         if info.get("host") == socket.gethostname():
@@ -360,6 +361,11 @@ class LockFile:
                 return f"process {pid} is another process now (pid reused)"
             return None
         job = info.get("job_id")
+        if job and job == os.environ.get("SLURM_JOB_ID"):
+            # the same job id: a requeued run of this very job finds the lock of its earlier run
+            if str(info.get("restart", "0")) != os.environ.get("SLURM_RESTART_COUNT", "0"):
+                return f"left by an earlier run (restart {info.get('restart', '0')}) of this job"
+            return None
         if job:
             import shutil
             import subprocess

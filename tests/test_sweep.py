@@ -389,3 +389,23 @@ def test_batched_flushes_give_the_same_table(tmp_path, two_rank_run):
     pd.testing.assert_frame_equal(table(ref_tmp / "r.h5"), table(out))
     with h5py.File(out, "r") as f:
         assert f["attempts"].shape[0] == 12 and f["positions"].shape == (12 * 40, 3)
+
+
+def test_stop_request_during_start_up_is_not_lost(tmp_path):
+    # A SIGUSR1 while the sweep still compiles (before points go out) must checkpoint it.
+    spec = write(tmp_path)
+    code = (
+        "import os, signal, sys\n"
+        "import sweep.mpi as m\n"
+        "warm = m._warm_up\n"
+        "def early(s):\n"
+        "    os.kill(os.getpid(), signal.SIGUSR1)\n"
+        "    warm(s)\n"
+        "m._warm_up = early\n"
+        f"sys.exit(m.run_sweep({str(spec)!r}, {str(tmp_path / 'e.h5')!r}, progress=False))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=120)
+    assert proc.returncode == 3, proc.stderr
+    assert "while starting" in proc.stderr
+    assert not (tmp_path / "e.h5.lock").exists()
+    assert len(sweep.load(tmp_path / "e.h5")) == 0
