@@ -21,7 +21,7 @@ from solver.scene import apply_overrides, read_scene_dict, scene_from_dict
 RHO = 2000.0
 RADIUS = 0.05
 #: mass (kg) of the reference sphere: rho 4/3 pi a^3 = 1.0472 kg [MODEL.md 7]
-MASS = RHO * 4.0 / 3.0 * math.pi * RADIUS ** 3
+MASS = RHO * 4.0 / 3.0 * math.pi * RADIUS**3
 #: the solver's defaults that the closed forms need [MODEL.md 7]
 DT_MAX = 2.5e-3
 SKIN = 1.0e-3
@@ -29,7 +29,7 @@ SKIN = 1.0e-3
 
 def mass_of(radius: float, density: float = RHO) -> float:
     """m = rho 4/3 pi a^3 (kg)."""
-    return density * 4.0 / 3.0 * math.pi * radius ** 3
+    return density * 4.0 / 3.0 * math.pi * radius**3
 
 
 @dataclass
@@ -50,8 +50,9 @@ class CaseResult:
         return all(r["passed"] for r in self.rows)
 
 
-def scene(base: str | dict, settings: dict[str, Any] | None = None,
-          overrides: dict[str, Any] | None = None) -> solver.Scene:
+def scene(
+    base: str | dict, settings: dict[str, Any] | None = None, overrides: dict[str, Any] | None = None
+) -> solver.Scene:
     """A validated scene: a preset name (or table dict), the case's settings, then the
     caller's ``overrides`` (applied last, so a wrong setting reaches the solver).
 
@@ -85,10 +86,24 @@ def finite(x) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def row(name: str, expected, measured, tolerance: float, *, justification: str, section: str,
-        kind: str = "relative", error: float | None = None, units: str = "", rebound=None,
-        rebound_error: float | None = None, verdict: str | None = None, passed: bool | None = None,
-        notes: str = "", extra: dict | None = None) -> dict:
+def row(
+    name: str,
+    expected,
+    measured,
+    tolerance: float,
+    *,
+    justification: str,
+    section: str,
+    kind: str = "relative",
+    error: float | None = None,
+    units: str = "",
+    rebound=None,
+    rebound_error: float | None = None,
+    verdict: str | None = None,
+    passed: bool | None = None,
+    notes: str = "",
+    extra: dict | None = None,
+) -> dict:
     """One checked quantity.
 
     ``kind``: ``relative`` (error |measured/expected - 1|), ``absolute`` (|measured -
@@ -103,14 +118,23 @@ def row(name: str, expected, measured, tolerance: float, *, justification: str, 
     if verdict is None:
         verdict = "passed" if passed else "failed"
     out = {
-        "name": name, "expected": _plain(expected), "measured": _plain(measured),
-        "error": finite(error), "error_kind": kind, "tolerance": tolerance, "passed": bool(passed),
-        "verdict": verdict, "justification": justification, "section": section, "units": units,
+        "name": name,
+        "expected": _plain(expected),
+        "measured": _plain(measured),
+        "error": finite(error),
+        "error_kind": kind,
+        "tolerance": tolerance,
+        "passed": bool(passed),
+        "verdict": verdict,
+        "justification": justification,
+        "section": section,
+        "units": units,
     }
     if rebound is not None:
         out["rebound"] = _plain(rebound)
-        out["rebound_error"] = finite(rebound_error) if rebound_error is not None else finite(
-            _error(kind, expected, rebound))
+        out["rebound_error"] = (
+            finite(rebound_error) if rebound_error is not None else finite(_error(kind, expected, rebound))
+        )
     if notes:
         out["notes"] = notes
     if extra:
@@ -171,6 +195,8 @@ def stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
     it through zero) the same extrapolation is used, since the deceleration jumps at the
     stop; with fewer than two sliding samples the crossing is interpolated linearly.
     """
+    t = np.asarray(t, float)
+    v_along = np.asarray(v_along, float)
     tiny = 1e-9 * max(abs(v0), 1e-300)
     hit = np.nonzero(v_along <= tiny)[0]
     if hit.size == 0:
@@ -193,8 +219,12 @@ def observed_order(dts, errors) -> dict:
     dts = np.asarray(dts, float)
     errors = np.asarray(errors, float)
     ok = (errors > 0) & np.isfinite(errors)
-    pair = [finite(math.log(errors[k] / errors[k + 1]) / math.log(dts[k] / dts[k + 1]))
-            if ok[k] and ok[k + 1] else None for k in range(len(dts) - 1)]
+    pair = [
+        finite(math.log(errors[k] / errors[k + 1]) / math.log(dts[k] / dts[k + 1]))
+        if ok[k] and ok[k + 1]
+        else None
+        for k in range(len(dts) - 1)
+    ]
     if ok.sum() >= 2:
         slope = float(np.polyfit(np.log(dts[ok]), np.log(errors[ok]), 1)[0])
     else:

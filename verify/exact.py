@@ -23,8 +23,7 @@ from solver.exact import (  # noqa: F401  (re-exported)
 )
 
 
-def oblique_impact(m_i: float, m_j: float, c: float, w: float, e: float, mu_s: float,
-                   mu_d: float) -> dict:
+def oblique_impact(m_i: float, m_j: float, c: float, w: float, e: float, mu_s: float, mu_d: float) -> dict:
     """Oblique impact without smooth forces [MODEL.md 3, friction]; m_j = inf for the wall.
 
     Closing speed c > 0 along n (i towards j), tangential relative velocity w of i with
@@ -42,9 +41,15 @@ def oblique_impact(m_i: float, m_j: float, c: float, w: float, e: float, mu_s: f
     T = J_stick if stick else mu_d * P
     dw_i = -math.copysign(T / m_i, w)
     dw_j = 0.0 if math.isinf(m_j) else math.copysign(T / m_j, w)
-    return {"regime": "stick" if stick else "slip", "normal_impulse": P, "stick_impulse": J_stick,
-            "limit": mu_s * P, "ratio": J_stick / (mu_s * P) if P > 0 else math.inf,
-            "dw_i": dw_i, "dw_j": dw_j}
+    return {
+        "regime": "stick" if stick else "slip",
+        "normal_impulse": P,
+        "stick_impulse": J_stick,
+        "limit": mu_s * P,
+        "ratio": J_stick / (mu_s * P) if P > 0 else math.inf,
+        "dw_i": dw_i,
+        "dw_j": dw_j,
+    }
 
 
 def euler_gyration_factor(omega_dt: float) -> float:
@@ -125,5 +130,9 @@ def chain_impact(n: int, gap: float, speed: float, radius: float, e_law, max_eve
             mid = 0.5 * (ui + uj)
             u[k + 1] = mid - 0.5 * ee * (ui - uj)
             u[k] = mid + 0.5 * ee * (ui - uj)
-    return {"velocities": u.tolist(), "events": events, "last_event": t,
-            "min_interval": float(min(gaps[1:])) if len(gaps) > 1 else math.inf}
+    return {
+        "velocities": u.tolist(),
+        "events": events,
+        "last_event": t,
+        "min_interval": float(min(gaps[1:])) if len(gaps) > 1 else math.inf,
+    }

@@ -38,17 +38,30 @@ def _view(simc) -> np.ndarray:
     return np.ctypeslib.as_array(ptr, shape=(simc.N, _DOUBLES))
 
 
-def _simulation(positions, velocities, masses, accel: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                epsilon: float = 1e-9, radii=None) -> rebound.Simulation:
+def _simulation(
+    positions,
+    velocities,
+    masses,
+    accel: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    epsilon: float = 1e-9,
+    radii=None,
+) -> rebound.Simulation:
     """An IAS15 simulation whose only force is ``accel(R, V) -> (N, 3)`` in m/s^2."""
     sim = rebound.Simulation()
     sim.gravity = "none"
     sim.integrator = "ias15"
     sim.integrator.epsilon = epsilon
     for k, (r, v, m) in enumerate(zip(positions, velocities, masses, strict=True)):
-        sim.add(m=float(m), x=float(r[0]), y=float(r[1]), z=float(r[2]),
-                vx=float(v[0]), vy=float(v[1]), vz=float(v[2]),
-                r=0.0 if radii is None else float(radii[k]))
+        sim.add(
+            m=float(m),
+            x=float(r[0]),
+            y=float(r[1]),
+            z=float(r[2]),
+            vx=float(v[0]),
+            vy=float(v[1]),
+            vz=float(v[2]),
+            r=0.0 if radii is None else float(radii[k]),
+        )
 
     def force(sim_pointer):
         a = _view(sim_pointer.contents)
@@ -110,8 +123,12 @@ def gyration(r0, v0, q: float, mass: float, E, B, times, epsilon: float = 1e-9) 
     t0 = time.perf_counter()
     sim = _simulation([r0], [v0], [mass], accel, epsilon)
     st = _states(sim, times)
-    return {"r": st[:, 0, 0:3], "v": st[:, 0, 3:6], "seconds": time.perf_counter() - t0,
-            "steps": int(sim.steps_done)}
+    return {
+        "r": st[:, 0, 0:3],
+        "v": st[:, 0, 3:6],
+        "seconds": time.perf_counter() - t0,
+        "steps": int(sim.steps_done),
+    }
 
 
 # ---------------------------------------------------------------- 8.1 sliding
@@ -151,8 +168,17 @@ def sliding(v0, mass: float, normal_force: float, mu_d: float, times, epsilon: f
 # ---------------------------------------------------------------- 8.2 spring pair
 
 
-def spring_pair(positions, velocities, mass: float, stiffness: float, rest: float, normal_force: float,
-                mu_d: float, times, epsilon: float = 1e-9) -> dict:
+def spring_pair(
+    positions,
+    velocities,
+    mass: float,
+    stiffness: float,
+    rest: float,
+    normal_force: float,
+    mu_d: float,
+    times,
+    epsilon: float = 1e-9,
+) -> dict:
     """Two particles joined by k (d - L0) n_ij, each braked by -mu_d qE v_i0_hat while they
     slide apart; u = (d - L0)/2. Returns the first stop (s), u_max (m) and u(times)
     up to the stop (NaN after it)."""
@@ -194,19 +220,31 @@ def spring_pair(positions, velocities, mass: float, stiffness: float, rest: floa
 # ---------------------------------------------------------------- contact-free cluster
 
 
-def near_field_accel(R: np.ndarray, masses: np.ndarray, alpha1: float, beta1: float, alpha2: float,
-                     beta2: float) -> np.ndarray:
+def near_field_accel(
+    R: np.ndarray, masses: np.ndarray, alpha1: float, beta1: float, alpha2: float, beta2: float
+) -> np.ndarray:
     """(N, 3) accelerations of the pair law sum_j (alpha1 d^-beta1 - alpha2 d^-beta2) n_ij / m_i."""
     diff = R[None, :, :] - R[:, None, :]  # [i, j] = r_j - r_i
     d = np.sqrt((diff * diff).sum(axis=2))
     np.fill_diagonal(d, 1.0)
-    coef = (alpha1 * d ** -beta1 - alpha2 * d ** -beta2) / d
+    coef = (alpha1 * d**-beta1 - alpha2 * d**-beta2) / d
     np.fill_diagonal(coef, 0.0)
     return (coef[:, :, None] * diff).sum(axis=1) / masses[:, None]
 
 
-def cluster(positions, velocities, masses, charges, law: dict, E, B, t_end: float,
-            epsilon: float = 1e-9, samples: int = 20, fixed_dt: float | None = None) -> dict:
+def cluster(
+    positions,
+    velocities,
+    masses,
+    charges,
+    law: dict,
+    E,
+    B,
+    t_end: float,
+    epsilon: float = 1e-9,
+    samples: int = 20,
+    fixed_dt: float | None = None,
+) -> dict:
     """A contact-free cluster under the near-field law and q (E + v x B), by IAS15.
 
     ``fixed_dt``: IAS15 at that constant step (epsilon = 0) instead of adaptive steps, a
@@ -236,15 +274,31 @@ def cluster(positions, velocities, masses, charges, law: dict, E, B, t_end: floa
         np.fill_diagonal(d, np.inf)
         dmin = min(dmin, float(d.min()))
     a = _view(sim)
-    return {"positions": a[:, 0:3].copy(), "velocities": a[:, 3:6].copy(), "min_distance": dmin,
-            "seconds": time.perf_counter() - t0, "steps": int(sim.steps_done)}
+    return {
+        "positions": a[:, 0:3].copy(),
+        "velocities": a[:, 3:6].copy(),
+        "min_distance": dmin,
+        "seconds": time.perf_counter() - t0,
+        "steps": int(sim.steps_done),
+    }
 
 
 # ---------------------------------------------------------------- 8.4 hard spheres
 
 
-def head_on(m_i: float, m_j: float, a_i: float, a_j: float, x_i: float, x_j: float, u_i: float, u_j: float,
-            e_law: Callable[[float], float], dt: float = 1e-5, t_end: float | None = None) -> dict:
+def head_on(
+    m_i: float,
+    m_j: float,
+    a_i: float,
+    a_j: float,
+    x_i: float,
+    x_j: float,
+    u_i: float,
+    u_j: float,
+    e_law: Callable[[float], float],
+    dt: float = 1e-5,
+    t_end: float | None = None,
+) -> dict:
     """REBOUND's hard-sphere collision of two spheres on the x axis (leapfrog, direct search).
 
     ``coefficient_of_restitution`` is called by REBOUND with the relative speed of the
@@ -271,5 +325,9 @@ def head_on(m_i: float, m_j: float, a_i: float, a_j: float, x_i: float, x_j: flo
         t_end = 2.0 * gap / max(u_i - u_j, 1e-300) + 20 * dt
     sim.integrate(t_end)
     a = _view(sim)
-    return {"u_i": float(a[0, 3]), "u_j": float(a[1, 3]), "calls": len(calls),
-            "speeds": [float(v) for v in calls]}
+    return {
+        "u_i": float(a[0, 3]),
+        "u_j": float(a[1, 3]),
+        "calls": len(calls),
+        "speeds": [float(v) for v in calls],
+    }

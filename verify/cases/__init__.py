@@ -7,8 +7,18 @@ from __future__ import annotations
 
 from importlib import import_module
 
-NAMES = ("sliding", "spring_pair", "gyration", "collisions", "wall_impact", "stack", "ledger",
-         "numerics", "cluster_rebound", "cluster_ensemble")
+NAMES = (
+    "sliding",
+    "spring_pair",
+    "gyration",
+    "collisions",
+    "wall_impact",
+    "stack",
+    "ledger",
+    "numerics",
+    "cluster_rebound",
+    "cluster_ensemble",
+)
 
 
 def get(name: str):

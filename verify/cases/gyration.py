@@ -26,23 +26,41 @@ from .. import rebound_check as rb
 from ..common import MASS, CaseResult, row, run_scene
 
 TOL = 1e-8
-WHY = ("issue bound 1e-8; second-order phase error ~ turns * 2 pi (omega dt)^2/12 sets the step "
-       "(omega dt 1e-4 to 6e-5)")
+WHY = (
+    "issue bound 1e-8; second-order phase error ~ turns * 2 pi (omega dt)^2/12 sets the step "
+    "(omega dt 1e-4 to 6e-5)"
+)
 SCENES = {
-    "preset (q=1, E=(100,0,30), B=(0,0,100))": {"charge": 1.0, "E": [100.0, 0.0, 30.0], "B": [0.0, 0.0, 100.0],
-                                                 "v0": [5.0, 0.0, 0.0]},
-    "oblique (q=-1, E=(50,-20,80), B=(0,60,80))": {"charge": -1.0, "E": [50.0, -20.0, 80.0],
-                                                    "B": [0.0, 60.0, 80.0], "v0": [3.0, -2.0, 1.0]},
+    "preset (q=1, E=(100,0,30), B=(0,0,100))": {
+        "charge": 1.0,
+        "E": [100.0, 0.0, 30.0],
+        "B": [0.0, 0.0, 100.0],
+        "v0": [5.0, 0.0, 0.0],
+    },
+    "oblique (q=-1, E=(50,-20,80), B=(0,60,80))": {
+        "charge": -1.0,
+        "E": [50.0, -20.0, 80.0],
+        "B": [0.0, 60.0, 80.0],
+        "v0": [3.0, -2.0, 1.0],
+    },
 }
 #: omega dt of the fine step, per method (second order: error ~ turns (omega dt)^2), quick / full
 OMEGA_DT = {True: {"fixed-phi": 1e-4, "boris": 1.5e-4}, False: {"fixed-phi": 6e-5, "boris": 9e-5}}
 
 
 def settings(sc: dict, method: str, dt: float, duration: float, tol: float = 1e-14) -> dict:
-    return {"particles.charges": [sc["charge"]], "particles.velocities": [sc["v0"]],
-            "particles.positions": [[0.0, 0.0, 0.0]], "field.E": sc["E"], "field.B": sc["B"],
-            "integrator.method": method, "integrator.dt0": dt, "integrator.dt_max": dt,
-            "integrator.tol": tol, "duration": duration}
+    return {
+        "particles.charges": [sc["charge"]],
+        "particles.velocities": [sc["v0"]],
+        "particles.positions": [[0.0, 0.0, 0.0]],
+        "field.E": sc["E"],
+        "field.B": sc["B"],
+        "integrator.method": method,
+        "integrator.dt0": dt,
+        "integrator.dt_max": dt,
+        "integrator.tol": tol,
+        "duration": duration,
+    }
 
 
 def errors(tr: np.ndarray, sc: dict) -> dict:
@@ -51,8 +69,11 @@ def errors(tr: np.ndarray, sc: dict) -> dict:
     r_ex, v_ex = exact.gyration(t, tr[0, 1:4], tr[0, 4:7], sc["charge"], MASS, sc["E"], sc["B"])
     err = np.linalg.norm(tr[:, 1:4] - r_ex, axis=1)
     extent = float(np.max(np.linalg.norm(r_ex - r_ex[0], axis=1)))
-    return {"relative": float(err.max() / extent), "final_relative": float(err[-1] / extent),
-            "extent": extent}
+    return {
+        "relative": float(err.max() / extent),
+        "final_relative": float(err[-1] / extent),
+        "extent": extent,
+    }
 
 
 def omega_of(sc: dict) -> float:
@@ -76,14 +97,31 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
                 # REBOUND at 200 of the solver's sample times (all would be slow and add nothing)
                 pick = np.unique(np.linspace(0, len(times) - 1, 200).astype(int))
                 g = rb.gyration([0, 0, 0], sc["v0"], sc["charge"], MASS, sc["E"], sc["B"], times[pick])
-                r_ex, _ = exact.gyration(times[pick], [0, 0, 0], sc["v0"], sc["charge"], MASS, sc["E"], sc["B"])
+                r_ex, _ = exact.gyration(
+                    times[pick], [0, 0, 0], sc["v0"], sc["charge"], MASS, sc["E"], sc["B"]
+                )
                 extent = float(np.max(np.linalg.norm(r_ex - r_ex[0], axis=1)))
                 rb_err = float(np.max(np.linalg.norm(g["r"] - r_ex, axis=1)) / extent)
             e = errors(tr, sc) if res.status == "done" else {"relative": math.inf}
-            cr.rows.append(row(
-                f"gyration {label}, {method} dt={dt:.3g} s: relative position error", 0.0, e["relative"], TOL,
-                kind="bound", justification=WHY, section="8.3", rebound=rb_err, rebound_error=rb_err,
-                extra={"omega_dt": x, "steps": res.steps["accepted"], "status": res.status,
-                       "wall_time_s": res.wall_time_s, "turns": turns}))
+            cr.rows.append(
+                row(
+                    f"gyration {label}, {method} dt={dt:.3g} s: relative position error",
+                    0.0,
+                    e["relative"],
+                    TOL,
+                    kind="bound",
+                    justification=WHY,
+                    section="8.3",
+                    rebound=rb_err,
+                    rebound_error=rb_err,
+                    extra={
+                        "omega_dt": x,
+                        "steps": res.steps["accepted"],
+                        "status": res.status,
+                        "wall_time_s": res.wall_time_s,
+                        "turns": turns,
+                    },
+                )
+            )
     cr.notes.append("REBOUND column: IAS15's relative position error at 200 of the solver's sample times.")
     return cr

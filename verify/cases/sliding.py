@@ -39,8 +39,13 @@ def measure(result, v0: float) -> dict:
     s = np.hypot(disp[:, 0], disp[:, 1])
     e = tr[0, 5:7] / max(float(np.hypot(*tr[0, 5:7])), 1e-300)
     v_along = tr[:, 5:7] @ e
-    return {"t": t, "s": s, "distance": float(s[-1]), "stop": stop_time(t, v_along, v0),
-            "lift": float(np.max(np.abs(tr[:, 1] - tr[0, 1])))}
+    return {
+        "t": t,
+        "s": s,
+        "distance": float(s[-1]),
+        "stop": stop_time(t, v_along, v0),
+        "lift": float(np.max(np.abs(tr[:, 1] - tr[0, 1]))),
+    }
 
 
 def _errors(m: dict, ref: dict, E: float, v0: float) -> dict:
@@ -55,19 +60,38 @@ def _errors(m: dict, ref: dict, E: float, v0: float) -> dict:
 def run_one(E: float, v0: float, overrides=None, with_rebound: bool = True) -> dict:
     ref = exact.sliding(v0, MASS, E, MU_D)
     duration = 1.2 * ref["stop_time"] + 0.01
-    settings = {"field.E": [E, 0.0, 0.0], "particles.velocities": [[0.0, v0, 0.0]], "duration": duration,
-                "contact.friction_dynamic": MU_D, "contact.friction_static": 0.2}
+    settings = {
+        "field.E": [E, 0.0, 0.0],
+        "particles.velocities": [[0.0, v0, 0.0]],
+        "duration": duration,
+        "contact.friction_dynamic": MU_D,
+        "contact.friction_static": 0.2,
+    }
     res = run_scene("sliding", settings, overrides)
     m = measure(res, v0)
     err = _errors(m, ref, E, v0)
     fired, rec, text = coarse_warning(res)
-    out = {"E": E, "v0": v0, "exact": ref, "measured": m, "errors": err, "status": res.status,
-           "warning": fired, "warning_text": text, "recommended_dt": rec, "steps": res.steps["accepted"]}
+    out = {
+        "E": E,
+        "v0": v0,
+        "exact": ref,
+        "measured": m,
+        "errors": err,
+        "status": res.status,
+        "warning": fired,
+        "warning_text": text,
+        "recommended_dt": rec,
+        "steps": res.steps["accepted"],
+    }
     if max(err.values()) > TOL and fired and rec:
         fine = run_scene("sliding", {**settings, "integrator.dt0": rec, "integrator.dt_max": rec}, overrides)
         mf = measure(fine, v0)
-        out["fine"] = {"measured": mf, "errors": _errors(mf, ref, E, v0), "warning": coarse_warning(fine)[0],
-                       "steps": fine.steps["accepted"]}
+        out["fine"] = {
+            "measured": mf,
+            "errors": _errors(mf, ref, E, v0),
+            "warning": coarse_warning(fine)[0],
+            "steps": fine.steps["accepted"],
+        }
     elif max(err.values()) > TOL:
         # diagnostic only (the row fails regardless): the step a warning would have recommended
         dt = ref["stop_time"] / 20.0
@@ -87,10 +111,15 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
             m = d["measured"]
             pick = np.unique(np.linspace(0, len(m["t"]) - 1, min(len(m["t"]), 150)).astype(int))
             cr.data[f"E={E:g}, v0={v0:g}"]["trace"] = {
-                "t": m["t"][pick], "s": m["s"][pick], "stop_time": d["exact"]["stop_time"],
-                "distance": d["exact"]["distance"]}
+                "t": m["t"][pick],
+                "s": m["s"][pick],
+                "stop_time": d["exact"]["stop_time"],
+                "distance": d["exact"]["distance"],
+            }
             cr.rows.extend(_rows(d))
-    cr.notes.append("s(t) error: max over the run's steps of |s - s_exact| divided by the exact stop distance.")
+    cr.notes.append(
+        "s(t) error: max over the run's steps of |s - s_exact| divided by the exact stop distance."
+    )
     return cr
 
 
@@ -110,19 +139,34 @@ def _rows(d: dict) -> list[dict]:
     rb_ = d.get("rebound")
     label = f"sliding E={E:g} v0={v0:g}"
     quantities = [
-        ("stop distance", ref["distance"], m["distance"], "distance", "m",
-         rb_["distance"] if rb_ else None),
+        ("stop distance", ref["distance"], m["distance"], "distance", "m", rb_["distance"] if rb_ else None),
         ("stop time", ref["stop_time"], m["stop"], "stop", "s", rb_["stop_time"] if rb_ else None),
-        ("max |s(t) - s_exact| / s", 0.0, d["errors"]["s_t"], "s_t", "1",
-         float(np.max(np.abs(rb_["s"] - exact.sliding_distance(m["t"], v0, MASS, E, MU_D))) / ref["distance"])
-         if rb_ else None),
+        (
+            "max |s(t) - s_exact| / s",
+            0.0,
+            d["errors"]["s_t"],
+            "s_t",
+            "1",
+            float(
+                np.max(np.abs(rb_["s"] - exact.sliding_distance(m["t"], v0, MASS, E, MU_D))) / ref["distance"]
+            )
+            if rb_
+            else None,
+        ),
     ]
     rows = []
     for what, expected, measured, key, units, rbv in quantities:
         kind = "bound" if key == "s_t" else "relative"
         err = d["errors"][key]
-        base = dict(justification=WHY, section="8.1", kind=kind, error=err, units=units, rebound=rbv,
-                    extra={"warning_fired": d["warning"], "steps": d["steps"]})
+        base = dict(
+            justification=WHY,
+            section="8.1",
+            kind=kind,
+            error=err,
+            units=units,
+            rebound=rbv,
+            extra={"warning_fired": d["warning"], "steps": d["steps"]},
+        )
         if err <= TOL:
             note = "coarse-step warning fired, but the default passes" if d["warning"] else ""
             rows.append(row(f"{label}: {what}", expected, measured, TOL, notes=note, **base))
@@ -131,21 +175,47 @@ def _rows(d: dict) -> list[dict]:
         if fine is None:
             why = "no coarse-step warning fired" if not d["warning"] else "the warning gave no dt"
             if "diagnostic" in d:
-                why += (f" (diagnostic: at dt = T/20 = {d['diagnostic']['dt']:.3g} s the error is "
-                        f"{d['diagnostic']['errors'][key]:.3g})")
+                why += (
+                    f" (diagnostic: at dt = T/20 = {d['diagnostic']['dt']:.3g} s the error is "
+                    f"{d['diagnostic']['errors'][key]:.3g})"
+                )
             rows.append(row(f"{label}: {what}", expected, measured, TOL, notes=why, **base))
             continue
         fine_err = fine["errors"][key]
         ok = d["warning"] and fine_err <= TOL
-        base["extra"].update({"recommended_dt": d["recommended_dt"], "error_at_recommended_dt": fine_err,
-                              "warning": d["warning_text"]})
-        rows.append(row(
-            f"{label}: {what}", expected, measured, TOL, passed=ok,
-            verdict="expected limitation" if ok else "failed",
-            notes=(f"default error {err:.3g} with the coarse-step warning; at the recommended dt = "
-                   f"{d['recommended_dt']:.3g} s: error {fine_err:.3g}"), **base))
-    rows.append(row(f"{label}: stays on the wall (max |x - x0|)", 0.0, m["lift"], 1e-6, kind="bound",
-                    units="m", section="8.1",
-                    justification="a resting contact must neither lift off nor sink (MODEL.md 4): 1e-6 m "
-                                  "= 2e-5 radii"))
+        base["extra"].update(
+            {
+                "recommended_dt": d["recommended_dt"],
+                "error_at_recommended_dt": fine_err,
+                "warning": d["warning_text"],
+            }
+        )
+        rows.append(
+            row(
+                f"{label}: {what}",
+                expected,
+                measured,
+                TOL,
+                passed=ok,
+                verdict="expected limitation" if ok else "failed",
+                notes=(
+                    f"default error {err:.3g} with the coarse-step warning; at the recommended dt = "
+                    f"{d['recommended_dt']:.3g} s: error {fine_err:.3g}"
+                ),
+                **base,
+            )
+        )
+    rows.append(
+        row(
+            f"{label}: stays on the wall (max |x - x0|)",
+            0.0,
+            m["lift"],
+            1e-6,
+            kind="bound",
+            units="m",
+            section="8.1",
+            justification="a resting contact must neither lift off nor sink (MODEL.md 4): 1e-6 m "
+            "= 2e-5 radii",
+        )
+    )
     return rows

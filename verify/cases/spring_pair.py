@@ -52,17 +52,31 @@ def measure(result) -> dict:
 
 def run_one(mu_d: float, mu_s: float, overrides=None, with_rebound: bool = True) -> dict:
     ref = exact.spring_pair(V0, MASS, K, E, mu_d, mu_s)
-    settings = {"contact.friction_dynamic": mu_d, "contact.friction_static": mu_s, "spring.stiffness": K,
-                "field.E": [E, 0.0, 0.0], "particles.velocities": [[0, -V0, 0], [0, V0, 0]],
-                "duration": 0.15}
+    settings = {
+        "contact.friction_dynamic": mu_d,
+        "contact.friction_static": mu_s,
+        "spring.stiffness": K,
+        "field.E": [E, 0.0, 0.0],
+        "particles.velocities": [[0, -V0, 0], [0, V0, 0]],
+        "duration": 0.15,
+    }
     res = run_scene("spring-pair", settings, overrides)
     m = measure(res)
     before = m["t"] <= min(ref["stop_time"], m["stop"] if m["stop"] is not None else np.inf)
     u_ex = exact.spring_pair_u(m["t"][before], V0, MASS, K, E, mu_d)
     u_err = float(np.max(np.abs(m["u"][before] - u_ex)) / ref["u_max"])
-    out = {"mu_d": mu_d, "mu_s": mu_s, "exact": ref, "measured": m, "u_t_error": u_err, "status": res.status,
-           "warnings": res.warnings, "steps": res.steps["accepted"],
-           "spring_force": 2 * K * ref["u_max"], "static_limit": mu_s * E}
+    out = {
+        "mu_d": mu_d,
+        "mu_s": mu_s,
+        "exact": ref,
+        "measured": m,
+        "u_t_error": u_err,
+        "status": res.status,
+        "warnings": res.warnings,
+        "steps": res.steps["accepted"],
+        "spring_force": 2 * K * ref["u_max"],
+        "static_limit": mu_s * E,
+    }
     if with_rebound:
         P = [[5.95, -0.25, 0.0], [5.95, 0.25, 0.0]]
         V = [[0.0, -V0, 0.0], [0.0, V0, 0.0]]
@@ -81,20 +95,63 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
         label = f"spring pair mu_d={mu_d:g} mu_s={mu_s:g}"
         extra = {"warnings": d["warnings"], "steps": d["steps"]}
         cr.rows += [
-            row(f"{label}: u_max", ref["u_max"], m["u_max"], 5e-3, units="m", justification=WHY_U,
-                section="8.2", rebound=r["u_max"] if r else None, extra=extra),
-            row(f"{label}: first stop time", ref["stop_time"], m["stop"], 1e-2, units="s", justification=WHY_T,
-                section="8.2", rebound=r["stop_time"] if r else None),
-            row(f"{label}: max |u(t) - u_exact| / u_max before the stop", 0.0, d["u_t_error"], 5e-3,
-                kind="bound", justification=WHY_U, section="8.2", rebound=r["u_t_error"] if r else None),
-            row(f"{label}: comes back (2k u_max = {d['spring_force']:.1f} N vs mu_s qE = "
-                f"{d['static_limit']:.0f} N)", ref["comes_back"], m["came_back"], 0.0, kind="match",
+            row(
+                f"{label}: u_max",
+                ref["u_max"],
+                m["u_max"],
+                5e-3,
+                units="m",
+                justification=WHY_U,
+                section="8.2",
+                rebound=r["u_max"] if r else None,
+                extra=extra,
+            ),
+            row(
+                f"{label}: first stop time",
+                ref["stop_time"],
+                m["stop"],
+                1e-2,
+                units="s",
+                justification=WHY_T,
+                section="8.2",
+                rebound=r["stop_time"] if r else None,
+            ),
+            row(
+                f"{label}: max |u(t) - u_exact| / u_max before the stop",
+                0.0,
+                d["u_t_error"],
+                5e-3,
+                kind="bound",
+                justification=WHY_U,
+                section="8.2",
+                rebound=r["u_t_error"] if r else None,
+            ),
+            row(
+                f"{label}: comes back (2k u_max = {d['spring_force']:.1f} N vs mu_s qE = "
+                f"{d['static_limit']:.0f} N)",
+                ref["comes_back"],
+                m["came_back"],
+                0.0,
+                kind="match",
                 justification="a yes/no outcome of the static-friction criterion: must match",
-                section="8.2", rebound=r["comes_back"] if r else None),
+                section="8.2",
+                rebound=r["comes_back"] if r else None,
+            ),
         ]
-        cr.data[label] = {"spring_force": d["spring_force"], "static_limit": d["static_limit"],
-                          "warnings": d["warnings"], "steps": d["steps"], "mu_d": mu_d, "mu_s": mu_s,
-                          "trace": {"t": m["t"], "u": m["u"], "stop_time": ref["stop_time"],
-                                    "u_max": ref["u_max"], "comes_back": ref["comes_back"],
-                                    "came_back": m["came_back"]}}
+        cr.data[label] = {
+            "spring_force": d["spring_force"],
+            "static_limit": d["static_limit"],
+            "warnings": d["warnings"],
+            "steps": d["steps"],
+            "mu_d": mu_d,
+            "mu_s": mu_s,
+            "trace": {
+                "t": m["t"],
+                "u": m["u"],
+                "stop_time": ref["stop_time"],
+                "u_max": ref["u_max"],
+                "comes_back": ref["comes_back"],
+                "came_back": m["came_back"],
+            },
+        }
     return cr
