@@ -70,6 +70,20 @@ class ContactStep:
     rounds: int = 0
 
 
+def _pair_radius(state: State, ci: np.ndarray, cj: np.ndarray) -> np.ndarray:
+    return np.where(cj >= 0, np.minimum(state.radius[ci], state.radius[np.maximum(cj, 0)]), state.radius[ci])
+
+
+def _slip_vector(ci: np.ndarray, cj: np.ndarray, nrm: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Tangential relative velocity (3, M) of i against j (the wall: at rest)."""
+    rel = V[:, ci] - np.where(cj >= 0, V[:, np.maximum(cj, 0)], 0.0)
+    return rel - (rel * nrm).sum(axis=0) * nrm
+
+
+def _slip_speed(ci, cj, nrm, V) -> np.ndarray:
+    return np.sqrt((_slip_vector(ci, cj, nrm, V) ** 2).sum(axis=0))
+
+
 def _lookup(sorted_keys: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(found, index) of ``keys`` in the sorted array ``sorted_keys``."""
     if sorted_keys.size == 0:
@@ -286,7 +300,14 @@ class ContactSolver:
                           law.friction_static, law.friction_dynamic, mu, sliding)
         was = recall(mem.sliding, -1)
         old = was >= 0
+        # a new contact that is not an impact but already slips (faster than the slop per
+        # step) slides: kinetic friction, as for a remembered sliding contact
+        slip = _slip_speed(ci, cj, nrm, state.V)
+        slipping = (~old) & (~impact) & (slip > law.slop * _pair_radius(state, ci, cj) / dt)
+        sliding = np.where(slipping, 1, sliding).astype(np.int8)
+        mu = np.where(slipping, law.friction_dynamic, mu)
         mu = np.where(old, np.where(was == 1, law.friction_dynamic, law.friction_static), mu)
+        start_state = np.where(old, was, sliding)
         passes = law.max_passes if law.solver == "sequential" else 1
         v_tol = law.position_tolerance * float(state.radius.min()) / dt
 
@@ -321,7 +342,7 @@ class ContactSolver:
                                             load_passes, law.pass_tolerance, law.relaxation, v_tol)
         return {"ci": ci, "cj": cj, "keys": keys, "known": known, "pos": pos, "gap": gap,
                 "closing": closing, "approach": approach, "impact": impact, "target": target, "mu": mu,
-                "was": was,
+                "was": was, "start_state": start_state, "nrm": nrm,
                 "pn_imp": pn_imp, "pt_imp": pt_imp, "pn_load": pn_load,
                 "pt_load": pt_load, "U": U, "U0": U0, "U_end": U2, "passes": used1 + used2,
                 "capped": int(not ok1) + int(not ok2), "recall": recall}
@@ -337,11 +358,17 @@ class ContactSolver:
         step.capped = sol["capped"]
         impact = sol["impact"]
         step.impacts = int(np.count_nonzero(impact & (sol["target"] < 0.0)))  # those that rebound
-        mu, was, recall = sol["mu"], sol["was"], sol["recall"]
+        mu, recall = sol["mu"], sol["recall"]
         total_n = sol["pn_imp"] + sol["pn_load"]
         total_t = np.sqrt(((sol["pt_imp"] + sol["pt_load"]) ** 2).sum(axis=0))
         loaded = total_n > 0.0
         now_sliding = loaded & (total_t >= mu * total_n * (1.0 - 1e-6)) & (total_t > 0.0)
+        # a slide whose slip reverses within the step passed through rest: it stopped, and
+        # static friction decides the next step
+        w0 = _slip_vector(ci, cj, sol["nrm"], state.V)
+        w1 = _slip_vector(ci, cj, sol["nrm"], sol["U_end"])
+        reversed_slip = (w0 * w1).sum(axis=0) < 0.0
+        now_sliding &= ~reversed_slip
         new_sliding = np.where(loaded, now_sliding.astype(np.int8), np.int8(-1))
         a_pair = np.where(cj >= 0, np.minimum(state.radius[ci], state.radius[np.maximum(cj, 0)]),
                           state.radius[ci])
@@ -351,7 +378,7 @@ class ContactSolver:
                                                       np.maximum(approach, closing), 0.0))
         prev_start = recall(self.memory.slide_start, t)
         prev_steps = recall(self.memory.slide_steps, 0)
-        continuing = was == 1
+        continuing = sol["start_state"] == 1
         slide_start = np.where(continuing, prev_start, t)
         slide_steps = np.where(new_sliding == 1, np.where(continuing, prev_steps + 1, 1), 0)
         stopped = continuing & (new_sliding == 0)

@@ -264,6 +264,7 @@ class Simulation:
         k_max = g.k_desired if adaptive else g.max_iterations
         err_1 = err = math.nan
         history = []
+        changes = []
         for K in range(1, k_max + 1):
             if g.field_edge == "iterate" and K > 1:
                 self.forces.field_mask(R_k, mask)
@@ -273,6 +274,7 @@ class Simulation:
             self.stats.iterations += 1
             err = change / max(travel, floor)
             history.append(err)
+            changes.append(change)
             R_k, R_new = R_new, R_k
             V_k, V_new = V_new, V_k
             if K == 1:
@@ -285,14 +287,16 @@ class Simulation:
                 return R_k, V_k, cstep, K, err_1, err, True
             if adaptive and K >= 2 and err > 1e3 * max(err_1, 1e-300):
                 return R_k, V_k, cstep, K, err_1, err, False
-            if not adaptive and K >= 4 and err > 1.0 and err > history[-2] > history[-3]:
+            # diverging: the differences between iterates grow three times in a row (err_K
+            # itself can oscillate: its denominator |r^K - r^L| turns with a gyrating iterate)
+            if not adaptive and K >= 4 and changes[-1] > changes[-2] > changes[-3] > changes[-4]:
                 break
         if not adaptive:
-            rate = history[-1] / history[-2] if len(history) > 1 and history[-2] > 0 else math.nan
+            rate = changes[-1] / changes[-2] if len(changes) > 1 and changes[-2] > 0 else math.nan
             raise self._fail(
                 f"fixed-step implicit iteration did not converge at dt = {dt:.4g} s after "
-                f"{len(history)} iterations (err = {history[-1]:.3g} > tol = {g.tol:g}, "
-                f"contraction ratio {rate:.3g}); the fixed point contracts only when "
+                f"{len(history)} iterations (err = {history[-1]:.3g} > tol = {g.tol:g}, contraction "
+                f"ratio {rate:.3g} of successive iterate differences); the fixed point contracts only when "
                 f"(phi dt)^2 |dF/dr|/m < 1 and phi dt |q B|/m < 1: use a smaller dt or 'adaptive-phi'")
         return R_k, V_k, cstep, k_max, err_1, err, False
 
@@ -302,7 +306,8 @@ class Simulation:
         ``consistent``: (TOL/err_1)^(1/(p(K_d-1))) / (err_K/err_1)^(1/(p(K-1))), clipped to
         [0.5, growth_max] after an acceptance and to [0.1, reject_shrink] after a
         rejection; K = 1 (the predictor was already converged) grows by growth_max.
-        ``paper``: exponents 1/(p K_d) and 1/(p K) as printed, unclipped (dt_max bounds it).
+        ``paper``: exponents 1/(p K_d) and 1/(p K) as printed, unclipped (dt_max bounds it),
+        except that a rejection shrinks by at least 5 % (else a stalled err retries the same step).
         """
         g = self.scene.integrator
         p, kd = g.p, g.k_desired
@@ -312,7 +317,9 @@ class Simulation:
             if err_K <= 0.0:
                 return math.inf
             factor = (g.tol / err_1) ** (1.0 / (p * kd)) / (err_K / err_1) ** (1.0 / (p * K))
-            return factor if converged else min(factor, 1.0)
+            # a rejection with factor ~ 1 (err stalled at TOL) would retry the identical step
+            # forever: shrink by at least 5 % (the one guard added to the printed law)
+            return factor if converged else min(factor, 0.95)
         if K == 1 or err_K <= 0.0:
             factor = g.growth_max
         else:

@@ -26,17 +26,9 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 #: failing rows (by name prefix) caused by solver bugs, with what is wrong
 KNOWN_SOLVER_FAILURES = {
-    "sliding E=10000 v0=1:": (
-        "solver/contacts.py: a friction stop in a contact's first step is not recorded in "
-        "ContactStep.stops, so no coarse-step warning fires (and mu_s sticks it at dt0)"
-    ),
     "spring pair mu_d=0.05 mu_s=0.14: comes back": (
-        "a sliding contact whose velocity reverses within one step keeps kinetic friction: "
-        "static friction is never tested"
-    ),
-    "fixed-phi phi=": (
-        "solver/run.py _attempt_phi: the fixed-step divergence test uses err_K, whose denominator "
-        "oscillates for gyration: a contracting iteration (ratio 0.9) is declared divergent"
+        "a slide that reverses within one step overshoots (-0.06 m/s at dt_max): the next "
+        "step's static test then sees that momentum on top of the spring and lets go"
     ),
     "cluster-impact E=": (
         "cluster-impact figures of merit drift with dt (inelastic cascades): no dt-converged "

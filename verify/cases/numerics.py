@@ -151,7 +151,7 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
                 )
             )
             if not converged:
-                m = re.search(r"contraction ratio ([0-9.eE+-]+)", res.message)
+                m = re.search(r"contraction ratio ([0-9.eE+-]+[0-9])", res.message)
                 ratio = float(m.group(1)) if m else math.nan
                 cr.rows.append(
                     row(
