@@ -33,6 +33,9 @@ from .store import LockFile, Store
 EXIT_OK, EXIT_FAILED_POINTS, EXIT_REFUSED, EXIT_CHECKPOINT = 0, 1, 2, 3
 TAG_READY, TAG_WORK, TAG_STOP, TAG_BEAT = 11, 12, 13, 14
 HEARTBEAT_EVERY = 10.0
+#: the coordinator's polling period: short enough for a prompt reply, long enough that
+#: waking up (and taking the GIL from rank 0's own computation) costs next to nothing
+POLL_INTERVAL = 0.002
 BATCH_ABOVE_RANKS = 64
 HEARTBEAT_LOST = 120.0
 POISON_ATTEMPTS = 2
@@ -335,7 +338,7 @@ def _worker(comm, sweep: Sweep) -> int:
             done, msg = req.test(status=status)
             if done:
                 break
-            time.sleep(0.002)
+            time.sleep(POLL_INTERVAL)
         if status.Get_tag() == TAG_STOP:
             break
         index = msg
@@ -386,7 +389,7 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
                 in_flight[source] = nxt
                 comm.send(nxt, dest=source, tag=TAG_WORK)
             continue
-        time.sleep(0.002)
+        time.sleep(POLL_INTERVAL)
         if coord.store is not None and coord.store.flush_interval > 0:
             with coord.lock:
                 if coord.store is not None:
