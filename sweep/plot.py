@@ -65,10 +65,11 @@ def plot_results(path: str | Path, out: str | Path, points: list[str] | None = N
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 3), fontsize=9)
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.955), ncol=min(len(labels), 3),
+               fontsize=9)
     fig.suptitle(f"{Path(path).name}: figures of merit against the field (mean over replicas; error bars: "
                  f"standard error)", y=0.995, fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
     target = out / "figures_of_merit.png"
     fig.savefig(target, dpi=110)
     plt.close(fig)
