@@ -209,8 +209,6 @@ class Simulation:
         self.mask = np.ones(self.state.count)
         self.mask_new = np.ones(self.state.count)
         self.F = np.zeros_like(self.state.R)
-        self.time_detect = 0.0
-        self.last_status = "done"
 
     # ------------------------------------------------------------------ helpers
     def _evaluate(self, R, V, mask, F) -> None:
@@ -235,7 +233,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ phi-rule
     def _attempt_phi(self, dt: float, adaptive: bool):
-        """One attempt of the phi-rule at step dt: (R, V, cstep, K, err_1, err_K, converged)."""
+        """One attempt of the phi-rule at step dt: (R, V, V_jump, cstep, K, err_1, err_K, converged)."""
         st = self.state
         g = self.scene.integrator
         phi = self.phi
@@ -247,6 +245,7 @@ class Simulation:
         else:
             V_stream = st.V
             W = st.V + (cstep.J_imp + cstep.J_load) * inv_m
+        V_jump = V_stream if g.impulse_entry == "split" else W  # the velocity right after the jump
         R_new = np.empty_like(st.R)
         V_new = np.empty_like(st.V)
         if phi == 0.0 or g.predictor == "explicit":
@@ -256,7 +255,7 @@ class Simulation:
             V_k = st.V.copy()
             R_k = st.R.copy()
         if phi == 0.0:
-            return R_k, V_k, cstep, 1, 0.0, 0.0, True
+            return R_k, V_k, V_jump, cstep, 1, 0.0, 0.0, True
         mask = self.mask_new
         self.forces.field_mask(R_k, mask)
         F_k = np.empty_like(self.F)
@@ -282,11 +281,11 @@ class Simulation:
             if not math.isfinite(err):
                 if not adaptive:
                     break
-                return R_k, V_k, cstep, K, err_1, err, False
+                return R_k, V_k, V_jump, cstep, K, err_1, err, False
             if err <= g.tol or change <= 16.0 * EPS * (scale + travel):
-                return R_k, V_k, cstep, K, err_1, err, True
+                return R_k, V_k, V_jump, cstep, K, err_1, err, True
             if adaptive and K >= 2 and err > 1e3 * max(err_1, 1e-300):
-                return R_k, V_k, cstep, K, err_1, err, False
+                return R_k, V_k, V_jump, cstep, K, err_1, err, False
             # diverging: the differences between iterates grow three times in a row (err_K
             # itself can oscillate: its denominator |r^K - r^L| turns with a gyrating iterate)
             if not adaptive and K >= 4 and changes[-1] > changes[-2] > changes[-3] > changes[-4]:
@@ -298,7 +297,7 @@ class Simulation:
                 f"{len(history)} iterations (err = {history[-1]:.3g} > tol = {g.tol:g}, contraction "
                 f"ratio {rate:.3g} of successive iterate differences); the fixed point contracts only when "
                 f"(phi dt)^2 |dF/dr|/m < 1 and phi dt |q B|/m < 1: use a smaller dt or 'adaptive-phi'")
-        return R_k, V_k, cstep, k_max, err_1, err, False
+        return R_k, V_k, V_jump, cstep, k_max, err_1, err, False
 
     def _step_factor(self, K: int, err_1: float, err_K: float, converged: bool) -> float:
         """Phi_K of MODEL.md 4: the next step (accepted) or the retry (rejected) over dt.
@@ -470,10 +469,7 @@ class Simulation:
                     dt = remaining
                 self.stats.attempts += 1
                 if self.method in ("adaptive-phi", "fixed-phi", "euler"):
-                    R_new, V_new, cstep, K, err_1, err_K, ok = self._attempt_phi(dt, adaptive)
-                    V_stream = (self.state.V + cstep.J_imp * self.state.inv_mass
-                                if g.impulse_entry == "split" else
-                                self.state.V + (cstep.J_imp + cstep.J_load) * self.state.inv_mass)
+                    R_new, V_new, V_stream, cstep, K, err_1, err_K, ok = self._attempt_phi(dt, adaptive)
                     if not adaptive:
                         self._accept(R_new, V_new, cstep, V_stream, dt)
                     elif ok:
@@ -502,7 +498,6 @@ class Simulation:
         self.progress.close()
         if not self.ledger_rows or self.ledger_rows[-1][0] != self.state.t:
             self._ledger_row()
-        self.last_status = status
         return self._result(status, message, time.perf_counter() - start)
 
     # ------------------------------------------------------------------ results

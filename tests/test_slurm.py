@@ -24,34 +24,16 @@ from pathlib import Path
 
 import h5py
 import pytest
+from sweep_common import ENV, ROOT, SMALL
 
 import sweep
 from sweep.cli import main as sweep_main
 from sweep.submit import checkpoint_timing, parse_time
 
-ROOT = Path(__file__).resolve().parents[1]
 LOCAL_CLUSTER = ROOT / "slurm" / "local-cluster.sh"
 PY = sys.executable
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-for _key in [k for k in ENV if k.startswith(("SLURM_", "SBATCH_", "SRUN_", "PMI_"))]:
-    ENV.pop(_key)
 IN_CI = os.environ.get("CI") == "true"
 
-SMALL = """
-[sweep]
-name = "small"
-base = "cluster-impact"
-replicas = 2
-
-[overrides]
-"particles.count" = 40
-"particles.sphere_radius" = 0.4
-duration = 0.04
-
-[grid]
-E = [0, 1000, 10000]
-restitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]
-"""
 
 # points of one to a few seconds each (two kinds: E = 1000 and E = 10000), REPLICAS of each
 SLOW = """

@@ -15,33 +15,15 @@ import h5py
 import numpy as np
 import pandas as pd
 import pytest
+from sweep_common import ENV, SMALL
 
 import sweep
 from sweep.grid import SweepError, load_sweep, parse_sweep
 from sweep.mpi import launch_problem
 
-ROOT = Path(__file__).resolve().parents[1]
 SEARCH = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
 MPIEXEC = shutil.which("mpiexec", path=SEARCH)
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-for key in ("SLURM_NTASKS", "SLURM_STEP_NUM_TASKS", "SLURM_PROCID", "SLURM_JOB_ID", "PMI_SIZE"):
-    ENV.pop(key, None)
 
-SMALL = """
-[sweep]
-name = "small"
-base = "cluster-impact"
-replicas = 2
-
-[overrides]
-"particles.count" = 40
-"particles.sphere_radius" = 0.4
-duration = 0.04
-
-[grid]
-E = [0, 1000, 10000]
-restitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]
-"""
 
 
 # points of a few tenths of a second, so a launch can be killed half-way
