@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--skip-paper", action="store_true", help="leave out the paper-literal scheme")
     args = p.parse_args(argv)
     from .bench_kernels import kernel_benchmark
-    from .jit import set_threads
+    from .kernels.jit import set_threads
 
     set_threads(1)
     duration = 0.2 if args.quick else 1.0

@@ -33,8 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .jit import jit
-from .kernels import contacts as kc
+from .kernels.jit import jit
+from .kernels import detection as kd
+from .kernels import impulses as kc
 from .scene import Scene
 from .state import State
 
@@ -168,7 +169,7 @@ class ContactSolver:
             if not math.isfinite(cell):
                 cell = 2.0 * a_max
             while True:
-                found = kc.find_pair_candidates(state.R, V, A, state.radius, dt, skin, cell,
+                found = kd.find_pair_candidates(state.R, V, A, state.radius, dt, skin, cell,
                                                 self._pi, self._pj)
                 if found <= self._pi.size:
                     break
@@ -179,7 +180,7 @@ class ContactSolver:
         if self.wall_on:
             w = self.scene.wall
             out = np.empty(state.count, np.int64)
-            found = kc.find_wall_candidates(state.R, V, A, state.radius, w.x, float(w.facing),
+            found = kd.find_wall_candidates(state.R, V, A, state.radius, w.x, float(w.facing),
                                             dt, skin, out)
             parts_i.append(out[:found])
             parts_j.append(np.full(found, -1, np.int64))
@@ -266,7 +267,7 @@ class ContactSolver:
         w = self.scene.wall
         g = {"nrm": np.empty((3, m)), "gap": np.empty(m), "closing": np.empty(m), "push": np.empty(m),
              "mu_red": np.empty(m)}
-        kc.contact_geometry(ci, cj, state.R, state.V, A, state.radius, state.inv_mass,
+        kd.contact_geometry(ci, cj, state.R, state.V, A, state.radius, state.inv_mass,
                             w.x if w is not None else 0.0, float(w.facing) if w is not None else -1.0,
                             g["nrm"], g["gap"], g["closing"], g["push"], g["mu_red"])
         return g
@@ -401,11 +402,11 @@ class ContactSolver:
         zeros = np.zeros_like(state.V)
         cell = 2.0 * float(state.radius.max()) * 1.01
         while True:
-            found = kc.find_pair_candidates(state.R, zeros, zeros, state.radius, 0.0, 0.0, cell,
+            found = kd.find_pair_candidates(state.R, zeros, zeros, state.radius, 0.0, 0.0, cell,
                                             self._pi, self._pj)
             if found <= self._pi.size:
                 break
             self._pi = np.zeros(2 * found, np.int64)
             self._pj = np.zeros(2 * found, np.int64)
-        largest, mean, count = kc.overlap_stats(self._pi[:found], self._pj[:found], state.R, state.radius)
+        largest, mean, count = kd.overlap_stats(self._pi[:found], self._pj[:found], state.R, state.radius)
         return float(largest), float(mean), int(count)

@@ -31,7 +31,7 @@ from .contacts import ContactSolver, ContactStep
 from .fom import deposited_mask, figures_of_merit
 from .kernels import body
 from .kernels import integrate as ki
-from .kernels.contacts import overlap_stats
+from .kernels.detection import overlap_stats
 from .scene import Scene
 from .state import State, initial_state
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .jit import jit
+from .kernels.jit import jit
 from .scene import Scene, SceneError
 
 

@@ -253,7 +253,7 @@ def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool
         sweep = load_sweep(sweep_path)
     except SweepError as exc:
         return refuse(str(exc))
-    from solver.jit import set_threads
+    from solver.kernels.jit import set_threads
 
     set_threads(threads)
 

@@ -227,7 +227,7 @@ def test_second_process_compiles_nothing():
         "    o = {'duration': 0.003} if name == 'cluster-impact' else {}\n"
         "    if name == 'cluster-impact': o['particles.count'] = 30\n"
         "    solver.run(solver.load_scene(name, o))\n"
-        "import solver.jit\n"
+        "import solver.kernels.jit\n"
         "from numba.core.registry import CPUDispatcher\n"
         "import gc\n"
         "misses = sum(sum(d.stats.cache_misses.values()) for d in gc.get_objects()\n"

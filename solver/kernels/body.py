@@ -11,9 +11,18 @@ import math
 
 import numpy as np
 
-from ..jit import jit
-from ..laws.near_field import spring_force, spring_potential
-from ..laws.wall import penalty_energy, penalty_force, penetration
+from ..laws import lorentz, near_field, wall
+from .jit import jit, law
+
+_in_field_region = law(lorentz.in_field_region)
+_electric_force = law(lorentz.electric_force)
+_magnetic_force = law(lorentz.magnetic_force)
+_electric_potential = law(lorentz.electric_potential)
+_penetration = law(wall.penetration)
+_penalty_force = law(wall.penalty_force)
+_penalty_energy = law(wall.penalty_energy)
+_spring_force = law(near_field.spring_force)
+_spring_potential = law(near_field.spring_potential)
 
 
 @jit
@@ -21,30 +30,27 @@ def field_mask(R, x_from, mask):
     """mask[i] = 1.0 where x_i >= x_from (inside the E region), else 0.0 [MODEL.md 7]."""
     x = R[0]
     for i in range(x.size):
-        mask[i] = 1.0 if x[i] >= x_from else 0.0
+        mask[i] = _in_field_region(x[i], x_from)
 
 
 @jit
 def electric_force(charge, mask, ex, ey, ez, F):
     """F_i += q_i E mask_i: the electric part of q (E + v x B) [MODEL.md 2]."""
     for i in range(charge.size):
-        s = charge[i] * mask[i]
-        F[0, i] += s * ex
-        F[1, i] += s * ey
-        F[2, i] += s * ez
+        fx, fy, fz = _electric_force(charge[i], mask[i], ex, ey, ez)
+        F[0, i] += fx
+        F[1, i] += fy
+        F[2, i] += fz
 
 
 @jit
 def magnetic_force(charge, V, bx, by, bz, F):
     """F_i += q_i v_i x B (uniform B) [MODEL.md 2]."""
     for i in range(charge.size):
-        q = charge[i]
-        vx = V[0, i]
-        vy = V[1, i]
-        vz = V[2, i]
-        F[0, i] += q * (vy * bz - vz * by)
-        F[1, i] += q * (vz * bx - vx * bz)
-        F[2, i] += q * (vx * by - vy * bx)
+        fx, fy, fz = _magnetic_force(charge[i], V[0, i], V[1, i], V[2, i], bx, by, bz)
+        F[0, i] += fx
+        F[1, i] += fy
+        F[2, i] += fz
 
 
 @jit
@@ -52,8 +58,8 @@ def wall_penalty(R, radius, wall_x, facing, stiffness, exponent, F):
     """F_x += facing K delta^beta for particles that penetrate the wall by delta > 0."""
     x = R[0]
     for i in range(x.size):
-        depth = penetration(x[i], radius[i], wall_x, facing)
-        F[0, i] += facing * penalty_force(depth, stiffness, exponent)
+        depth = _penetration(x[i], radius[i], wall_x, facing)
+        F[0, i] += facing * _penalty_force(depth, stiffness, exponent)
 
 
 @jit
@@ -65,9 +71,9 @@ def wall_penalty_energy(R, radius, wall_x, facing, stiffness, exponent):
     total = 0.0
     count = 0
     for i in range(x.size):
-        depth = penetration(x[i], radius[i], wall_x, facing)
+        depth = _penetration(x[i], radius[i], wall_x, facing)
         if depth > 0.0:
-            energy += penalty_energy(depth, stiffness, exponent)
+            energy += _penalty_energy(depth, stiffness, exponent)
             total += depth
             count += 1
             deepest = max(deepest, depth)
@@ -84,7 +90,7 @@ def spring_forces(pair_i, pair_j, rest_length, stiffness, R, F):
         dy = R[1, j] - R[1, i]
         dz = R[2, j] - R[2, i]
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        s = spring_force(d, stiffness, rest_length[k]) / d
+        s = _spring_force(d, stiffness, rest_length[k]) / d
         F[0, i] += s * dx
         F[1, i] += s * dy
         F[2, i] += s * dz
@@ -100,7 +106,7 @@ def spring_energy(pair_i, pair_j, rest_length, stiffness, R):
         i = pair_i[k]
         j = pair_j[k]
         d = math.sqrt((R[0, j] - R[0, i]) ** 2 + (R[1, j] - R[1, i]) ** 2 + (R[2, j] - R[2, i]) ** 2)
-        total += spring_potential(d, stiffness, rest_length[k])
+        total += _spring_potential(d, stiffness, rest_length[k])
     return total
 
 
@@ -112,12 +118,8 @@ def electric_energy(R, charge, ex, ey, ez, x_from):
     (E everywhere) it is -q E . r.
     """
     total = 0.0
-    has_edge = math.isfinite(x_from)
     for i in range(charge.size):
-        x = R[0, i]
-        if x >= x_from:
-            dx = x - x_from if has_edge else x
-            total -= charge[i] * (ex * dx + ey * R[1, i] + ez * R[2, i])
+        total += _electric_potential(charge[i], R[0, i], R[1, i], R[2, i], ex, ey, ez, x_from)
     return total
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from ..jit import jit
+from .jit import jit
 
 
 @jit

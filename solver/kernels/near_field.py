@@ -27,13 +27,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import jit
+from ..laws import near_field as laws
+from .jit import jit, law
+
+_pair_coefficient_b12 = law(laws.pair_coefficient_b12)
+_pair_coefficient = law(laws.pair_coefficient)
+_term_potential_r2 = law(laws.term_potential_r2)
+_augment_coefficient = law(laws.augment_coefficient)
+_augment_potential = law(laws.augment_potential)
 
 __all__ = [
     "near_field_b12",
     "near_field_general",
     "near_field_energy",
     "near_field_augment",
+    "near_field_augment_energy",
     "near_field_reference",
 ]
 
@@ -55,19 +63,10 @@ def _rsqrt(r2):
 
 
 @jit
-def _coef_b12_div(r2, alpha1, alpha2):
-    """Force coefficient s with F_i = s * (r_j - r_i) for beta = 1, 2, via sqrt + division.
-
-    s = (alpha1 / d - alpha2 / d**2) / d = (alpha1 d - alpha2) / (r2 d).
-    """
-    d = np.sqrt(r2)
-    return (alpha1 * d - alpha2) / (r2 * d)
-
-
-@jit
 def _coef_b12_rsqrt(r2, alpha1, alpha2):
-    """Same coefficient as :func:`_coef_b12_div` with u = 1/d from :func:`_rsqrt`:
-    s = u**2 (alpha1 - alpha2 u); only multiplications and FMAs."""
+    """The coefficient of ``laws.near_field.pair_coefficient_b12`` with u = 1/d from
+    :func:`_rsqrt`: s = u**2 (alpha1 - alpha2 u); only multiplications and FMAs (the
+    kernel's second execution unit; equal to the law to round-off, tested)."""
     u = _rsqrt(r2)
     return u * u * (alpha1 - alpha2 * u)
 
@@ -96,7 +95,7 @@ def near_field_b12(x, y, z, alpha1, alpha2, fx, fy, fz):
         dx = xb - xa
         dy = yb - ya
         dz = zb - za
-        s = _coef_b12_div(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
+        s = _pair_coefficient_b12(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
         gax = s * dx
         gay = s * dy
         gaz = s * dz
@@ -120,7 +119,7 @@ def near_field_b12(x, y, z, alpha1, alpha2, fx, fy, fz):
             dxb = xj - xb
             dyb = yj - yb
             dzb = zj - zb
-            sa = _coef_b12_div(dxa * dxa + dya * dya + dza * dza, alpha1, alpha2)
+            sa = _pair_coefficient_b12(dxa * dxa + dya * dya + dza * dza, alpha1, alpha2)
             sb = _coef_b12_rsqrt(dxb * dxb + dyb * dyb + dzb * dzb, alpha1, alpha2)
             gax += sa * dxa
             gay += sa * dya
@@ -149,8 +148,6 @@ def near_field_general(x, y, z, alpha1, beta1, alpha2, beta2, fx, fy, fz):
     two ``pow`` per pair (10-20x slower than near_field_b12). Half pairs.
     """
     n = x.shape[0]
-    p1 = -0.5 * (beta1 + 1.0)
-    p2 = -0.5 * (beta2 + 1.0)
     for i in range(n):
         xi = x[i]
         yi = y[i]
@@ -169,7 +166,7 @@ def near_field_general(x, y, z, alpha1, beta1, alpha2, beta2, fx, fy, fz):
             dy = ys[k] - yi
             dz = zs[k] - zi
             r2 = dx * dx + dy * dy + dz * dz
-            s = alpha1 * r2**p1 - alpha2 * r2**p2
+            s = _pair_coefficient(r2, alpha1, beta1, alpha2, beta2)
             gx += s * dx
             gy += s * dy
             gz += s * dz
@@ -179,15 +176,6 @@ def near_field_general(x, y, z, alpha1, beta1, alpha2, beta2, fx, fy, fz):
         fx[i] += gx
         fy[i] += gy
         fz[i] += gz
-
-
-@jit
-def _potential_term(r2, alpha, beta):
-    """Antiderivative in d of alpha d**-beta, as a function of r2 = d**2:
-    alpha d**(1-beta) / (1-beta), or alpha ln d for beta == 1."""
-    if beta == 1.0:
-        return 0.5 * alpha * np.log(r2)
-    return alpha * r2 ** (0.5 * (1.0 - beta)) / (1.0 - beta)
 
 
 @jit
@@ -212,7 +200,7 @@ def near_field_energy(x, y, z, alpha1, beta1, alpha2, beta2):
             dy = ys[k] - yi
             dz = zs[k] - zi
             r2 = dx * dx + dy * dy + dz * dz
-            total += _potential_term(r2, alpha1, beta1) - _potential_term(r2, alpha2, beta2)
+            total += _term_potential_r2(r2, alpha1, beta1) - _term_potential_r2(r2, alpha2, beta2)
     return total
 
 
@@ -224,7 +212,6 @@ def near_field_augment(x, y, z, radius, alpha_a, beta_a, delta_a, fx, fy, fz):
     Off by default in the model; a branch per pair (not vectorised).
     """
     n = x.shape[0]
-    pa = beta_a - 1.0
     for i in range(n):
         xi = x[i]
         yi = y[i]
@@ -236,13 +223,26 @@ def near_field_augment(x, y, z, radius, alpha_a, beta_a, delta_a, fx, fy, fz):
             dz = z[j] - zi
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
             if d <= (ri + radius[j]) * delta_a:
-                s = alpha_a * d**pa
+                s = _augment_coefficient(d, alpha_a, beta_a)
                 fx[i] += s * dx
                 fy[i] += s * dy
                 fz[i] += s * dz
                 fx[j] -= s * dx
                 fy[j] -= s * dy
                 fz[j] -= s * dz
+
+
+@jit
+def near_field_augment_energy(x, y, z, radius, alpha_a, beta_a, delta_a):
+    """Stored energy (J) of the augmentation, each pair within its range once
+    (``laws.near_field.augment_potential``, zero at the range)."""
+    n = x.shape[0]
+    total = 0.0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = np.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2 + (z[j] - z[i]) ** 2)
+            total += _augment_potential(d, (radius[i] + radius[j]) * delta_a, alpha_a, beta_a)
+    return total
 
 
 def near_field_reference(positions, alpha1, beta1, alpha2, beta2):

@@ -10,11 +10,9 @@ A normal impulse P >= 0 acts as -P n on i and +P n on j.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
-from ..jit import jit
 
-
-@jit
 def restitution(dv: float, e0: float, e_min: float, v_star: float) -> float:
     """e = max(e0 (1 - dv/v_star), e_min) with dv = |u_j - u_i| (m/s) [MODEL.md 3].
 
@@ -23,7 +21,35 @@ def restitution(dv: float, e0: float, e_min: float, v_star: float) -> float:
     return max(e0 * (1.0 - abs(dv) / v_star), e_min)
 
 
-@jit
+@dataclass(frozen=True)
+class RestitutionLaw:
+    """The restitution law of a scene, resolved once: e(dv) = max(e0 (1 - dv/v_star), e_min).
+
+    A constant coefficient e is ``RestitutionLaw(e, e, inf)``. The scene builds it
+    (``Contact.restitution_law``), the sweep's restitution axis writes it, and the solver
+    and the closed forms evaluate it; nothing else decides what "constant" means.
+    """
+
+    e0: float
+    e_min: float
+    v_star: float
+
+    @classmethod
+    def resolve(cls, kind: str, e0: float, e_min: float, v_star: float) -> RestitutionLaw:
+        """``kind = "velocity"``: the law as given; ``"constant"``: e = e0 at every speed."""
+        if kind == "constant":
+            return cls(e0, e0, math.inf)
+        return cls(e0, e_min, v_star)
+
+    @property
+    def constant(self) -> bool:
+        return math.isinf(self.v_star)
+
+    def coefficient(self, dv: float) -> float:
+        """e at the normal approach speed dv (m/s)."""
+        return restitution(dv, self.e0, self.e_min, self.v_star)
+
+
 def paper_normal_impulse(c: float, a_push: float, mu_red: float, e: float, dt_collision: float) -> float:
     """The paper's repulsive impulse P = mu_red ((1 + e) c + A delta_t) [eqs 3.1-3.15].
 
@@ -32,19 +58,18 @@ def paper_normal_impulse(c: float, a_push: float, mu_red: float, e: float, dt_co
     return mu_red * ((1.0 + e) * c + a_push * dt_collision)
 
 
-@jit
 def load_carrying_impulse(c: float, a_push: float, mu_red: float, e: float, dt: float,
                           dt_collision: float) -> float:
     """Impulse that carries a resting load [MODEL.md 3, failure 1], clipped at 0.
 
     P = mu_red (c + A dt + max(0, e c - A (dt - delta_t))): the paper's impulse when the
     rebound e c outlasts the push over the rest of the step, otherwise the pair ends
-    the step at zero closing speed.
+    the step at zero closing speed. The split rule reaches the same impulse as the sum of
+    its two phases (:func:`bounce_speed` is the impulsive phase's target).
     """
     return max(0.0, mu_red * (c + a_push * dt + max(0.0, e * c - a_push * (dt - dt_collision))))
 
 
-@jit
 def bounce_speed(c: float, a_push: float, e: float, dt: float, dt_collision: float) -> float:
     """Separation speed (m/s) an impact leaves after the push has acted over the step.
 
@@ -54,7 +79,11 @@ def bounce_speed(c: float, a_push: float, e: float, dt: float, dt_collision: flo
     return max(0.0, e * c - max(a_push, 0.0) * (dt - dt_collision))
 
 
-@jit
+def sticks(stick_impulse: float, normal_impulse: float, mu: float) -> bool:
+    """The static test of MODEL.md 3: the pair sticks when |J_stick| <= mu |J_n|."""
+    return stick_impulse <= mu * normal_impulse
+
+
 def stick_or_slip(jt: float, jn: float, mu_static: float, mu_dynamic: float, sliding: bool) -> float:
     """Tangential impulse magnitude (N s) given the stick impulse jt and normal jn.
 
@@ -63,6 +92,15 @@ def stick_or_slip(jt: float, jn: float, mu_static: float, mu_dynamic: float, sli
     with mu_d |jn|.
     """
     mu = mu_dynamic if sliding else mu_static
-    if abs(jt) <= mu * abs(jn):
+    if sticks(abs(jt), abs(jn), mu):
         return jt
     return math.copysign(mu_dynamic * abs(jn), jt)
+
+
+def cone_limit(qx: float, qy: float, qz: float, limit: float) -> tuple[float, float, float]:
+    """The friction impulse (qx, qy, qz) projected onto the cone |q| <= limit = mu P."""
+    q = math.sqrt(qx * qx + qy * qy + qz * qz)
+    if q > limit:
+        s = limit / q
+        return qx * s, qy * s, qz * s
+    return qx, qy, qz

@@ -1,13 +1,15 @@
-"""Near-field pair law and linear spring [MODEL.md 2], with their potentials [9]."""
+"""Near-field pair law and linear spring [MODEL.md 2], with their potentials [9].
+
+Two forms of the pair law: the signed magnitude ``pair_force(d)`` along n_ij, and the
+coefficient forms ``pair_coefficient*(r2)`` with F_i = s (r_j - r_i), as functions of
+r2 = d^2, which is what the all-pairs kernels evaluate (no division by d of their own).
+"""
 
 from __future__ import annotations
 
 import math
 
-from ..jit import jit
 
-
-@jit
 def pair_force(d: float, alpha1: float, beta1: float, alpha2: float, beta2: float) -> float:
     """Signed magnitude alpha1 d^-beta1 - alpha2 d^-beta2 (N) along n_ij = (r_j - r_i)/d.
 
@@ -17,7 +19,22 @@ def pair_force(d: float, alpha1: float, beta1: float, alpha2: float, beta2: floa
     return alpha1 * d ** (-beta1) - alpha2 * d ** (-beta2)
 
 
-@jit
+def pair_coefficient_b12(r2: float, alpha1: float, alpha2: float) -> float:
+    """s with F_i = s (r_j - r_i) for beta1 = 1, beta2 = 2 (N/m); r2 = d^2 in m^2.
+
+    s = (alpha1 / d - alpha2 / d^2) / d = (alpha1 d - alpha2) / (r2 d): one sqrt, one
+    division, no ``pow``.
+    """
+    d = math.sqrt(r2)
+    return (alpha1 * d - alpha2) / (r2 * d)
+
+
+def pair_coefficient(r2: float, alpha1: float, beta1: float, alpha2: float, beta2: float) -> float:
+    """s with F_i = s (r_j - r_i) for any exponents (N/m): alpha1 r2^p1 - alpha2 r2^p2,
+    p = -(beta + 1)/2 (two ``pow``; 10-20x slower than :func:`pair_coefficient_b12`)."""
+    return alpha1 * r2 ** (-0.5 * (beta1 + 1.0)) - alpha2 * r2 ** (-0.5 * (beta2 + 1.0))
+
+
 def term_potential(d: float, alpha: float, beta: float) -> float:
     """Potential (J) stored by a pulling term alpha d^-beta: alpha d^(1-beta)/(1-beta), or alpha ln d."""
     if beta == 1.0:
@@ -25,19 +42,40 @@ def term_potential(d: float, alpha: float, beta: float) -> float:
     return alpha * d ** (1.0 - beta) / (1.0 - beta)
 
 
-@jit
+def term_potential_r2(r2: float, alpha: float, beta: float) -> float:
+    """:func:`term_potential` as a function of r2 = d^2 (what the energy kernel has)."""
+    if beta == 1.0:
+        return 0.5 * alpha * math.log(r2)
+    return alpha * r2 ** (0.5 * (1.0 - beta)) / (1.0 - beta)
+
+
 def pair_potential(d: float, alpha1: float, beta1: float, alpha2: float, beta2: float) -> float:
     """U(d) with dU/dd = pair_force(d): the attractive term minus the repulsive one."""
     return term_potential(d, alpha1, beta1) - term_potential(d, alpha2, beta2)
 
 
-@jit
+def augment_coefficient(d: float, alpha_a: float, beta_a: float) -> float:
+    """s with F_i = s (r_j - r_i) for the short-range augmentation alpha_a d^beta_a n_ij
+    [MODEL.md 2, paper 3.3], applied only where d <= (a_i + a_j) delta_a."""
+    return alpha_a * d ** (beta_a - 1.0)
+
+
+def augment_potential(d: float, d_cut: float, alpha_a: float, beta_a: float) -> float:
+    """Potential (J) of the augmentation, zero at and beyond its range d_cut = (a_i + a_j)
+    delta_a and continuous there: alpha_a (d^(beta_a+1) - d_cut^(beta_a+1))/(beta_a+1)
+    inside (alpha_a ln(d/d_cut) for beta_a = -1), so dU/dd = alpha_a d^beta_a, the pull."""
+    if d > d_cut:
+        return 0.0
+    if beta_a == -1.0:
+        return alpha_a * math.log(d / d_cut)
+    return alpha_a * (d ** (beta_a + 1.0) - d_cut ** (beta_a + 1.0)) / (beta_a + 1.0)
+
+
 def spring_force(d: float, stiffness: float, rest_length: float) -> float:
     """k (d - L0) (N) along n_ij: a stretched spring pulls i towards j [MODEL.md 8.2]."""
     return stiffness * (d - rest_length)
 
 
-@jit
 def spring_potential(d: float, stiffness: float, rest_length: float) -> float:
     """k (d - L0)^2 / 2 (J)."""
     return 0.5 * stiffness * (d - rest_length) ** 2

@@ -1,7 +1,10 @@
 """The one place that sets numba's compilation flags.
 
-Every kernel of the package is compiled with :func:`jit`, so a change of policy
-(caching, the fast-math flag set, the error model) is made here and nowhere else.
+Every kernel of the package is compiled with :func:`jit`, and every pointwise law of
+``solver/laws`` (plain Python) is compiled for the kernels with :func:`law`, so a change
+of policy (caching, the fast-math flag set, the error model) is made here and nowhere
+else. ``NUMBA_DISABLE_JIT=1`` runs all of it as plain Python (the slow readable
+reference that ``tests/test_no_jit.py`` compares with the compiled run).
 
 * ``cache=True``: compiled machine code is stored next to the sources (or under
   ``NUMBA_CACHE_DIR``) so a second process, e.g. an MPI rank, compiles nothing.
@@ -36,6 +39,21 @@ def jit(function=None, **overrides):
     if function is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(function)
+
+
+_LAWS: dict[tuple[str, str], object] = {}
+
+
+def law(function):
+    """The compiled form of a pure law of ``solver/laws`` for kernels to call.
+
+    One dispatcher per law (so every kernel calls the same compiled function), cached
+    on disk like the kernels: the laws are top-level functions, not closures.
+    """
+    key = (function.__module__, function.__qualname__)
+    if key not in _LAWS:
+        _LAWS[key] = jit(function)
+    return _LAWS[key]
 
 
 def set_threads(count: int | None = None) -> None:
