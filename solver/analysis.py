@@ -14,28 +14,47 @@ import numpy as np
 from . import exact
 
 
-def _stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
-    """First time the velocity along its initial direction reaches zero.
+def stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
+    """First time the speed along the initial direction reaches zero (s), or None.
 
-    A stick sets it to exactly zero at the end of a step, so that sample is late by up
-    to a step: then the last two sliding samples are extrapolated linearly (exact for
-    a constant deceleration). Where the velocity crosses zero smoothly (a spring pulls
-    it through), the crossing is interpolated between the samples either side.
+    ``v_along`` is the velocity projected on its direction at ``t[0]`` (speed ``v0``).
+    A friction stop (a stick) sets the velocity to exactly zero at the end of a step, so
+    the stop lies inside the step before the first stopped sample: it is extrapolated
+    from the last two sliding samples (exact for a constant deceleration, MODEL.md 8.1,
+    second-order for the curved u(t) of 8.2), clamped between the last sliding and the
+    first stopped sample. Where the velocity changes sign instead (friction flips with the
+    motion, or a stuck spring pair's first sample creeps back at 1e-9..1e-5 v0) the same
+    extrapolation is used: the deceleration jumps at the stop, and interpolating across
+    the jump is first-order biased (up to +6 % on 8.2, against 5e-4 extrapolated). With
+    fewer than two sliding samples, or a speed that was not decreasing, a sign change is
+    interpolated linearly between the samples either side.
+
+    Threshold: stopped means ``v_along <= 1e-9 |v0|``. Since the sign of a sample, not
+    the threshold, picks extrapolation or interpolation, the threshold only has to catch
+    round-off: the stick gives exactly zero, and the projection (or a spring pair's
+    half-difference) of a stuck velocity leaves round-off far below 1e-9 |v0| (at most
+    4e-19 |v0| measured on the verification runs), while a sliding sample that slow lies
+    within about 1e-9 T of the stop T anyway. The solver's former 1e-6 mattered only
+    because it made that choice (a stuck pair creeping back faster was interpolated).
     """
-    tiny = 1e-6 * max(abs(v0), 1e-300)
-    stopped = np.nonzero(v_along <= tiny)[0]
-    if stopped.size == 0:
+    t = np.asarray(t, float)
+    v_along = np.asarray(v_along, float)
+    tiny = 1e-9 * max(abs(v0), 1e-300)
+    hit = np.nonzero(v_along <= tiny)[0]
+    if hit.size == 0:
         return None
-    k = int(stopped[0])
+    k = int(hit[0])
     if k == 0:
         return float(t[0])
-    if v_along[k] < -tiny or k < 2:
+    if k >= 2:
+        t1, t2, s1, s2 = t[k - 2], t[k - 1], v_along[k - 2], v_along[k - 1]
+        if s1 > s2 > 0.0:
+            # from the sliding side: the deceleration jumps at the stop (friction turns
+            # static or flips with the motion), so interpolating across it is biased
+            return float(min(max(t2 + s2 * (t2 - t1) / (s1 - s2), t2), t[k]))
+    if v_along[k] < -tiny:
         return float(t[k - 1] + v_along[k - 1] * (t[k] - t[k - 1]) / (v_along[k - 1] - v_along[k]))
-    t1, t2 = t[k - 2], t[k - 1]
-    s1, s2 = v_along[k - 2], v_along[k - 1]
-    if s1 <= s2:
-        return float(t[k])
-    return float(min(t2 + s2 * (t2 - t1) / (s1 - s2), t[k]))
+    return float(t[k])
 
 
 def _mass(scene, pid: int) -> float:
@@ -63,7 +82,7 @@ def _sliding(result) -> dict:
     v_along = tr[:, 5:7] @ (v_start / max(v0, 1e-300))
     mass = _mass(scene, 0)
     ref = exact.sliding(v0, mass, _normal_force(scene), scene.contact.friction_dynamic)
-    stop = _stop_time(t, v_along, v0)
+    stop = stop_time(t, v_along, v0)
     s_exact = exact.sliding_distance(t, v0, mass, _normal_force(scene), scene.contact.friction_dynamic)
     return {
         "v0": v0,
@@ -91,7 +110,7 @@ def _spring_pair(result) -> dict:
     mass = _mass(scene, 0)
     ref = exact.spring_pair(v0, mass, scene.spring.stiffness, _normal_force(scene),
                             scene.contact.friction_dynamic, scene.contact.friction_static)
-    stop = _stop_time(t, v_along, v0)
+    stop = stop_time(t, v_along, v0)
     before = t <= min(stop if stop is not None else t[-1], ref["stop_time"])
     u_exact = exact.spring_pair_u(t[before], v0, mass, scene.spring.stiffness, _normal_force(scene),
                                   scene.contact.friction_dynamic)

@@ -27,18 +27,10 @@ import tempfile
 import time
 from pathlib import Path
 
-#: the paper's scheme taken literally (MODEL.md 3 and 4)
-PAPER_LITERAL = {
-    "contact.rule": "paper",
-    "contact.solver": "single-pass",
-    "integrator.impulse_entry": "paper",
-    "integrator.step_law": "paper",
-    "integrator.predictor": "none",
-    "integrator.field_edge": "iterate",
-    # the printed law shrinks by (TOL/err)^(1/(p K_d)) ~ 1 when err stalls just above TOL,
-    # so rejections chain by the hundreds; the default guard of 40 would end the run
-    "integrator.max_rejections": 100000,
-}
+from .scene import load_setting
+
+#: the paper's scheme taken literally (MODEL.md 3 and 4): the named setting
+PAPER_LITERAL = load_setting("paper-literal")
 
 _WARM_CODE = """
 import time

@@ -28,6 +28,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="scene file or preset name (see 'python -m solver scenes')")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a scene value, e.g. --set field.E=[1000,0,0] --set duration=0.2")
+    r.add_argument("--setting", action="append", default=[], metavar="NAME",
+                   help="apply a named setting before the --set overrides, e.g. --setting paper-literal "
+                        "(settings: solver/presets/settings)")
     r.add_argument("--out", help="write the run to this HDF5 file")
     r.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -37,19 +40,28 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _toml(value) -> str:
+    from .scene.toml import _toml_value
+
+    return _toml_value(value)
+
+
 def _cmd_run(args) -> int:
     from . import io
-    from .run import Simulation
-    from .scene import load_scene
+    from .run import run
+    from .scene import load_scene, load_setting
 
-    scene = load_scene(args.scene, args.overrides)
+    overrides: dict = {}
+    for name in args.setting:
+        overrides.update(load_setting(name))
+    scene = load_scene(args.scene, [*(f"{k}={_toml(v)}" for k, v in overrides.items()), *args.overrides])
     if args.out:
         out_dir = Path(args.out).resolve().parent
         if not out_dir.is_dir():
             raise FileNotFoundError(f"--out '{args.out}': folder {out_dir} does not exist")
         if not os.access(out_dir, os.W_OK):
             raise PermissionError(f"--out '{args.out}': folder {out_dir} is not writable")
-    result = Simulation(scene, progress=not args.quiet and not args.json).run()
+    result = run(scene, progress=not args.quiet and not args.json)
     if args.out:
         io.write_result(result, args.out)
     if args.json:

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import datetime
+import importlib
 import platform
 import socket
 import subprocess
+import sys
 from pathlib import Path
+
+#: the libraries whose versions a result records (each under its own name)
+LIBRARIES = ("numpy", "numba", "h5py", "mpi4py")
 
 
 def git_commit() -> str:
@@ -22,11 +27,26 @@ def git_commit() -> str:
         return "unknown"
 
 
-def provenance() -> dict[str, str]:
-    import h5py
-    import numba
-    import numpy
+def library_versions() -> dict[str, str]:
+    """Versions of :data:`LIBRARIES`, each imported only now; one not installed is left out.
 
+    ``mpi_library`` (the first line of the MPI library's own version string) is added only
+    where this process has already imported ``mpi4py.MPI`` (a sweep has): importing it
+    would initialise MPI, which a plain solver run must not do.
+    """
+    out: dict[str, str] = {}
+    for name in LIBRARIES:
+        try:
+            out[name] = str(importlib.import_module(name).__version__)
+        except ImportError:
+            continue
+    mpi = sys.modules.get("mpi4py.MPI")
+    if mpi is not None:
+        out["mpi_library"] = mpi.Get_library_version().splitlines()[0].strip()
+    return out
+
+
+def provenance() -> dict[str, str]:
     from . import __version__
 
     return {
@@ -34,9 +54,7 @@ def provenance() -> dict[str, str]:
         "package_version": __version__,
         "git_commit": git_commit(),
         "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "numba": numba.__version__,
-        "h5py": h5py.__version__,
+        **library_versions(),
         "host": socket.gethostname(),
         "platform": platform.platform(),
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),

@@ -63,6 +63,14 @@ def drift(R_start, V, dt, R_new):
 
 
 @jit
+def drift_mean(R_start, V_a, V_b, dt, R_new):
+    """R_new = R_start + dt (V_a + V_b) / 2 (the Boris drift with the chord's velocity)."""
+    for i in range(V_a.shape[1]):
+        for d in range(3):
+            R_new[d, i] = R_start[d, i] + dt * (0.5 * (V_a[d, i] + V_b[d, i]))
+
+
+@jit
 def boris_rotate(V, charge, inv_mass, bx, by, bz, h):
     """Rotate V about B over a time h (Boris: t = q B h / (2m), s = 2 t / (1 + t^2)).
 

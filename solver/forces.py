@@ -1,0 +1,79 @@
+"""The smooth force of a scene: the explicit sum of the terms it switches on [MODEL.md 2].
+
+    F_i = F_i^nf (near field, augmentation, spring) + q_i (E + v_i x B) + F_i^wall-penalty
+
+:class:`ForceModel` takes its terms from ``solver.terms`` (the one registry), minus
+those the integrator handles itself (Boris turns v about B: it leaves ``magnetic`` out),
+and holds only the forces of the terms that are on: a term that is off is never called
+and never branched on inside a loop. The same registry gives the ledger's energies.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .kernels import body
+from .scene import Scene
+from .state import State
+from .terms import LEDGER_COLUMNS, Force, active_terms, field_region_start
+
+
+class ForceModel:
+    """Sum of the scene's smooth force terms; evaluates F (3, N) in newtons.
+
+    ``evaluate(R, V, mask, F)`` overwrites F with the total smooth force at positions R
+    and velocities V; ``mask`` (N,) marks the particles inside the E region
+    (:meth:`field_mask`). ``kernel_seconds`` accumulates the near-field pair kernel's
+    time, ``evaluations`` counts calls.
+    """
+
+    def __init__(self, scene: Scene, state: State, leave_out: tuple[str, ...] = ()):
+        self.scene = scene
+        self.leave_out = leave_out
+        self.kernel_seconds = 0.0
+        self.evaluations = 0
+        self.x_from = field_region_start(scene)
+        self.has_edge = bool(np.isfinite(self.x_from))
+        self.rebuild(state)
+
+    def rebuild(self, state: State) -> None:
+        """Build the term forces for ``state``'s particles (again after a removal, which
+        compacts the per-particle arrays the forces hold)."""
+        on = [t for t in active_terms(self.scene) if t.build is not None and t.name not in self.leave_out]
+        self.names = [t.name for t in on]
+        self.velocity_dependent = "magnetic" in self.names
+        self._pair: Force | None = None
+        self._terms: list[Force] = []
+        for term in on:
+            force = term.build(self.scene, state)
+            if term.name == "near_field":
+                self._pair = force  # timed on its own: the kernel the benchmarks quote
+            else:
+                self._terms.append(force)
+        self._energies = [(t.ledger, t.energy) for t in active_terms(self.scene) if t.energy is not None]
+
+    def field_mask(self, R: np.ndarray, mask: np.ndarray) -> None:
+        """Mark the particles inside the E region (all of them when there is no edge)."""
+        if self.has_edge:
+            body.field_mask(R, self.x_from, mask)
+        else:
+            mask[:] = 1.0
+
+    def evaluate(self, R: np.ndarray, V: np.ndarray, mask: np.ndarray, F: np.ndarray) -> None:
+        F[:] = 0.0
+        self.evaluations += 1
+        if self._pair is not None:
+            t0 = time.perf_counter()
+            self._pair(R, V, mask, F)
+            self.kernel_seconds += time.perf_counter() - t0
+        for force in self._terms:
+            force(R, V, mask, F)
+
+    def energies(self, state: State) -> dict[str, float]:
+        """Potential energies (J) of the switched-on terms by ledger column [MODEL.md 9]."""
+        out = dict.fromkeys(LEDGER_COLUMNS, 0.0)
+        for column, energy in self._energies:
+            out[column] += energy(self.scene, state)
+        return out

@@ -1,0 +1,87 @@
+"""Step-size control [MODEL.md 4]: the step factor Phi_K, accept or reject, floors.
+
+Fixed-step methods take dt0 every step (the last one shortened to end at the duration).
+The adaptive phi-rule grows and shrinks the step with Phi_K:
+
+* ``consistent`` (default): (TOL/err_1)^(1/(p(K_d-1))) / (err_K/err_1)^(1/(p(K-1))),
+  clipped to [0.5, growth_max] after an acceptance and to [0.1, reject_shrink] after a
+  rejection; K = 1 (the predictor was already converged) grows by growth_max. The
+  exponents are those consistent with err_1 = 1 and geometric contraction.
+* ``paper``: exponents 1/(p K_d) and 1/(p K) as printed, unclipped (dt_max bounds it),
+  except that a rejection shrinks by at least 5 % (else a stalled err retries the same
+  step forever).
+
+A rejection past ``max_rejections`` in a row, or a step below ``dt_min``, ends the run
+with a :class:`SimulationError` saying when and why.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..scene import Integrator
+from .base import SimulationError
+
+
+def step_factor(g: Integrator, K: int, err_1: float, err_K: float, converged: bool) -> float:
+    """Phi_K of MODEL.md 4: the next step (accepted) or the retry (rejected) over dt."""
+    p, kd = g.p, g.k_desired
+    if not (math.isfinite(err_K) and math.isfinite(err_1)) or err_1 <= 0.0:
+        return g.growth_max if converged else min(0.1, g.reject_shrink)
+    if g.step_law == "paper":
+        if err_K <= 0.0:
+            return math.inf
+        factor = (g.tol / err_1) ** (1.0 / (p * kd)) / (err_K / err_1) ** (1.0 / (p * K))
+        return factor if converged else min(factor, 0.95)
+    if K == 1 or err_K <= 0.0:
+        factor = g.growth_max
+    else:
+        factor = (g.tol / err_1) ** (1.0 / (p * (kd - 1))) / (err_K / err_1) ** (1.0 / (p * (K - 1)))
+    if converged:
+        return min(max(factor, 0.5), g.growth_max)
+    return min(max(factor, 0.1), g.reject_shrink)
+
+
+class StepControl:
+    """The step size of the next attempt and the verdict on the last one.
+
+    ``next_dt(remaining)``: the attempt's step; ``verdict(attempt, where)``: True to
+    accept (and the next step is set), False to retry smaller; raises
+    :class:`SimulationError` when the step collapses. ``rejected``, ``rejections_in_row``
+    count rejections.
+    """
+
+    def __init__(self, g: Integrator, adaptive: bool):
+        self.g = g
+        self.adaptive = adaptive
+        self.dt = g.dt0
+        self.rejected = 0
+        self.rejections_in_row = 0
+
+    def next_dt(self, remaining: float) -> float:
+        dt = min(self.dt, remaining) if self.adaptive else min(self.g.dt0, remaining)
+        if remaining - dt < 1e-9 * dt:
+            dt = remaining
+        return dt
+
+    def verdict(self, dt: float, K: int, err_1: float, err: float, converged: bool, where: str) -> bool:
+        g = self.g
+        if not self.adaptive:
+            return True
+        if converged:
+            factor = step_factor(g, K, err_1, err, True)
+            # a step shortened to end at the duration says nothing about the next one
+            if dt >= self.dt * (1.0 - 1e-12):
+                self.dt = min(g.dt_max, factor * dt)
+            self.rejections_in_row = 0
+            return True
+        self.rejected += 1
+        self.rejections_in_row += 1
+        self.dt = step_factor(g, K, err_1, err, False) * dt
+        if self.rejections_in_row > g.max_rejections:
+            raise SimulationError(f"{where}: {self.rejections_in_row} step rejections in a row "
+                                  f"(last err = {err:.3g}, dt = {dt:.3g} s)")
+        if self.dt < g.dt_min:
+            raise SimulationError(f"{where}: the step size fell to {self.dt:.3g} s, below "
+                                  f"integrator.dt_min = {g.dt_min:g} s (fixed-point iteration err = {err:.3g})")
+        return False

@@ -1,0 +1,276 @@
+"""The scene's tables: frozen, validated dataclasses, one per TOML table [MODEL.md 1-7].
+
+Units are SI: m, s, kg, C, N/C (E), T (B), N/m^beta (penalty stiffness).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from dataclasses import field as dc_field
+from typing import Any
+
+from ..laws.contact import RestitutionLaw
+from .checks import Vector
+
+
+
+@dataclass(frozen=True, kw_only=True)
+class Particles:
+    """Initial particles [MODEL.md 1, 7].
+
+    ``generator = "rsa-sphere"``: ``count`` spheres of equal ``radius`` placed without
+    overlap by random sequential addition (seeded by the scene's ``seed``) inside a
+    sphere of radius ``sphere_radius`` (m) centred at ``center``; all move with
+    ``velocity`` (m/s). ``generator = "list"``: explicit ``positions`` (m) and
+    ``velocities`` (m/s), one [x, y, z] per particle; ``radii`` and ``charges``
+    optional per-particle lists overriding ``radius`` and ``charge``.
+    Mass m = density * 4/3 pi a^3 (kg); charge in C.
+    """
+
+    generator: str = "rsa-sphere"
+    count: int = 0
+    radius: float = 0.05
+    density: float = 2000.0
+    charge: float = 1.0
+    velocity: Vector = (0.0, 0.0, 0.0)
+    center: Vector = (0.0, 0.0, 0.0)
+    sphere_radius: float = 1.0
+    max_attempts: int = 1_000_000
+    positions: tuple[Vector, ...] = ()
+    velocities: tuple[Vector, ...] = ()
+    radii: tuple[float, ...] = ()
+    charges: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class NearField:
+    """Empirical near-field pair law [MODEL.md 2]: (alpha1 d^-beta1 - alpha2 d^-beta2) n_ij.
+
+    The optional short-range augmentation alpha_a d^beta_a n_ij for
+    d <= (a_i + a_j) delta_a is off unless ``augment_alpha`` is non-zero.
+    """
+
+    alpha1: float = 0.5
+    beta1: float = 1.0
+    alpha2: float = 0.25
+    beta2: float = 2.0
+    augment_alpha: float = 0.0
+    augment_beta: float = 1.0
+    augment_delta: float = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Spring:
+    """Linear springs k (d - L0) n_ij between listed pairs [MODEL.md 2, 8.2].
+
+    ``rest_length`` (m) defaults to each pair's starting distance.
+    """
+
+    pairs: tuple[tuple[int, int], ...] = ()
+    stiffness: float = 1.0
+    rest_length: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Field:
+    """Static external fields [MODEL.md 2]: F = q (E + v x B).
+
+    E (N/C) acts where x >= ``E_from_x`` (m; omit for everywhere), B (T) everywhere.
+    """
+
+    E: Vector = (0.0, 0.0, 0.0)
+    B: Vector = (0.0, 0.0, 0.0)
+    E_from_x: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Wall:
+    """The substrate: the plane x = ``x``, with the domain on the side ``facing``.
+
+    ``facing = -1``: the domain is x < wall.x (the reference scene: wall at x = 6
+    facing -x). Penalty [MODEL.md 2]: K delta^beta (N) for a penetration delta (m),
+    a soft backstop; the contact impulses carry the loads. ``window`` (m): particles
+    farther than window/2 from the target axis in y or z are removed [MODEL.md 6].
+    """
+
+    x: float = 6.0
+    facing: int = -1
+    penalty_stiffness: float = 1.0e8
+    penalty_exponent: float = 2.0
+    window: float = 10.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Contact:
+    """Impulsive contacts [MODEL.md 3]: restitution, stick/slip friction, solver.
+
+    Restitution law ``velocity``: e = max(e0 (1 - dv_n / v_star), e_min) with
+    e0 = ``restitution``; ``constant``: e = ``restitution`` for every impact.
+    ``friction_static`` (mu_s) >= ``friction_dynamic`` (mu_d). ``gamma``: collision
+    duration as a fraction of the step (0 < gamma <= 0.01). ``skin`` and ``slop``
+    are fractions of the smaller radius. ``solver = "sequential"``: Gauss-Seidel
+    passes until the impulses change by less than ``pass_tolerance`` of their size,
+    or until a pass changes no relative velocity by more than ``position_tolerance``
+    radii per step (at most ``max_passes``; the load phase, warm-started from the
+    previous step so that its passes go on from step to step, at most
+    ``max_passes_load``); ``relaxation``: over-relaxation factor
+    of the passes; ``"single-pass"``: one pass, as in the paper.
+    ``rule = "paper"``: the paper's impulse and stick test taken literally
+    (geometric detection, one pass, impulses applied as one jump) for comparison.
+    ``particles``/``wall``: which contact kinds are on.
+    """
+
+    restitution: float = 0.5
+    restitution_min: float = 0.2
+    v_star: float = 10.0
+    law: str = "velocity"
+    friction_static: float = 0.2
+    friction_dynamic: float = 0.1
+    gamma: float = 0.01
+    skin: float = 1.0e-3
+    slop: float = 1.0e-3
+    bias: float = 0.2
+    solver: str = "sequential"
+    max_passes: int = 200
+    max_passes_load: int = 30
+    pass_tolerance: float = 1.0e-6
+    relaxation: float = 1.0
+    position_tolerance: float = 1.0e-5
+    rule: str = "split"
+    particles: bool = True
+    wall: bool = True
+
+    @property
+    def restitution_law(self) -> RestitutionLaw:
+        """The restitution law resolved once (``law = "constant"``: v_star = inf, e_min = e)."""
+        return RestitutionLaw.resolve(self.law, self.restitution, self.restitution_min, self.v_star)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Integrator:
+    """Time stepping [MODEL.md 4, 5].
+
+    ``method``: ``adaptive-phi`` (the paper's implicit phi-rule with fixed-point
+    iteration and step control; the default), ``fixed-phi`` (same rule, step dt0),
+    ``euler`` (explicit, step dt0), ``verlet`` (velocity Verlet, needs B = 0),
+    ``boris`` (symmetric kick-rotate-drift-rotate-kick, exact |v_perp| for B).
+    ``impulse_entry``: ``split`` (impulsive part streams, load part enters like a
+    force, MODEL.md 4) or ``paper`` (eq. 4.2: the whole impulse as a velocity jump).
+    ``step_law``: ``consistent`` (exponents 1/(p(K-1)), growth <= ``growth_max``,
+    a rejection shrinks by at least ``reject_shrink``) or ``paper`` (exponents
+    1/(pK), 1/(pK_d) as printed). ``predictor``: ``explicit`` (first guess from the
+    start forces) or ``none`` (r^L, the paper's). ``field_edge``: ``frozen``
+    (which particles are inside the E region is decided at the predicted end
+    position, once per attempt) or ``iterate`` (re-decided every iteration).
+    ``tol`` (TOL), ``k_desired`` (K_d), ``p``: the step control; ``max_iterations``:
+    the cap for fixed-step iteration; ``dt_min``, ``max_rejections``: failure guards.
+    ``resolution_steps``: a friction stop or gyration turn resolved by fewer steps
+    than this triggers the coarse-step warning.
+    """
+
+    method: str = "adaptive-phi"
+    phi: float = 0.5
+    dt0: float = 1.0e-3
+    dt_max: float = 2.5e-3
+    dt_min: float = 1.0e-9
+    tol: float = 1.0e-3
+    k_desired: int = 6
+    p: float = 2.0
+    max_iterations: int = 50
+    max_rejections: int = 40
+    growth_max: float = 2.0
+    reject_shrink: float = 0.5
+    impulse_entry: str = "split"
+    step_law: str = "consistent"
+    predictor: str = "explicit"
+    field_edge: str = "frozen"
+    resolution_steps: int = 20
+
+
+@dataclass(frozen=True, kw_only=True)
+class Output:
+    """What a run records.
+
+    ``d_tar`` (m): target radius of the deposition fraction [MODEL.md 6]; default
+    twice the droplet radius (``particles.sphere_radius``) for an RSA droplet, else
+    twice the largest initial distance from the centroid. ``snapshot_every``:
+    accepted steps between snapshots (0: none). ``trace``: particle indices whose
+    (t, r, v) are recorded every accepted step. ``ledger_every``: accepted steps
+    between energy-ledger entries.
+    """
+
+    d_tar: float | None = None
+    snapshot_every: int = 0
+    trace: tuple[int, ...] = ()
+    ledger_every: int = 20
+
+
+@dataclass(frozen=True, kw_only=True)
+class Budget:
+    """Limits after which a run stops with status ``timeout`` (0: no limit)."""
+
+    wall_time: float = 0.0
+    max_steps: int = 0
+
+
+ANALYSES = ("none", "sliding", "spring-pair", "gyration", "head-on", "impact")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    """One simulation: particles, switched-on terms, integrator, duration, output."""
+
+    name: str = "scene"
+    description: str = ""
+    duration: float = 1.0
+    seed: int = 0
+    analysis: str = "none"
+    particles: Particles = dc_field(default_factory=Particles)
+    near_field: NearField | None = None
+    spring: Spring | None = None
+    field: Field | None = None
+    wall: Wall | None = None
+    contact: Contact | None = None
+    integrator: Integrator = dc_field(default_factory=Integrator)
+    output: Output = dc_field(default_factory=Output)
+    budget: Budget = dc_field(default_factory=Budget)
+
+    def to_dict(self) -> dict:
+        from .toml import scene_to_dict
+
+        return scene_to_dict(self)
+
+    def to_toml(self) -> str:
+        from .toml import scene_to_toml
+
+        return scene_to_toml(self)
+
+    def replace(self, **overrides: Any) -> Scene:
+        """A copy with dotted-path overrides, validated (``replace(**{"field.E": [1,0,0]})``)."""
+        from .toml import apply_overrides, scene_from_dict
+
+        return scene_from_dict(apply_overrides(self.to_dict(), overrides))
+
+    @property
+    def terms(self) -> tuple[str, ...]:
+        """Names of the physics terms this scene switches on (``solver.terms.TERMS``)."""
+        from ..terms import active_terms
+
+        return tuple(term.name for term in active_terms(self))
+
+
+TABLES: dict[str, type] = {
+    "particles": Particles,
+    "near_field": NearField,
+    "spring": Spring,
+    "field": Field,
+    "wall": Wall,
+    "contact": Contact,
+    "integrator": Integrator,
+    "output": Output,
+    "budget": Budget,
+}
+OPTIONAL_TABLES = ("near_field", "spring", "field", "wall", "contact")
+TOP_KEYS = ("name", "description", "duration", "seed", "analysis")
+_TOP_DEFAULTS: dict[str, Any] = {"name": "", "description": "", "duration": 1.0, "seed": 0,
+                                 "analysis": ""}
