@@ -92,6 +92,29 @@ def test_boris_keeps_perpendicular_speed_exactly_even_at_large_steps():
     assert np.abs(perp_speed(r) / 5.0 - 1.0).max() < 1e-14
 
 
+def test_boris_keeps_speed_in_the_drift_frame_with_e_not_perpendicular_to_b():
+    # E = (100, 0, 30), B = (0, 0, 100): v_d = E x B / |B|^2 = (0, -1, 0) m/s; E along B
+    # accelerates v_z only. The standard pusher (half kick, one rotation, half kick) is the
+    # implicit midpoint rule for v in uniform fields: |v_perp - v_d| is exact at any step.
+    # (The former kick/half-rotate/drift/half-rotate/kick splitting changed it by 2.5 % at
+    # omega dt = 0.49.)
+    dt = 0.5 / OMEGA
+    r = run("gyration", **{"integrator.method": "boris", "integrator.dt0": dt, "duration": 60 * dt})
+    v = r.traces[0][:, 4:7]
+    u = np.hypot(v[:, 0] - 0.0, v[:, 1] + 1.0)
+    assert np.abs(u / u[0] - 1.0).max() < 1e-13
+    # and v_z grows exactly by q E_z dt / m per step
+    np.testing.assert_allclose(np.diff(v[:, 2]), 30.0 * dt / MASS, rtol=1e-12)
+
+
+def test_boris_orbit_is_second_order_against_the_closed_form():
+    errors = []
+    for dt in (4e-4, 2e-4):
+        r = run("gyration", **{"integrator.method": "boris", "integrator.dt0": dt})
+        errors.append(r.analysis["position_error_max"])
+    assert math.log2(errors[0] / errors[1]) == pytest.approx(2.0, abs=0.15)
+
+
 def test_forward_euler_amplifies_by_sqrt_one_plus_omega_dt_squared():
     dt = 0.002
     s = perp_speed(pure_gyration("euler", dt, 10))

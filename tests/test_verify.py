@@ -26,10 +26,6 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 #: failing rows (by name prefix) caused by solver bugs, with what is wrong
 KNOWN_SOLVER_FAILURES = {
-    "spring pair mu_d=0.05 mu_s=0.14: comes back": (
-        "a slide that reverses within one step overshoots (-0.06 m/s at dt_max): the next "
-        "step's static test then sees that momentum on top of the spring and lets go"
-    ),
     "cluster-impact E=": (
         "cluster-impact figures of merit drift with dt (inelastic cascades): no dt-converged "
         "reference; the default is outside two combined SE of the dt_max/16 one"

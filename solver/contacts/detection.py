@@ -3,7 +3,8 @@
 Predictive: a pair is a candidate when its gap may close within the step,
 gap <= max(c, c + A dt, 0) dt + skin (c the closing speed, A the relative smooth push),
 found with the hashed cell list of ``kernels.detection``; the wall likewise. The
-cell edge covers the largest reach, 2 a_max + 2 (v_max + a_max dt) dt + skin a_max.
+cell edge covers the largest reach, 2 a_max + 2 (v_max + A_max dt) dt + skin a_max + 2 A_max dt^2
+(the kernel's margin; ``tests/test_contact_detection.py`` checks the set against brute force).
 """
 
 from __future__ import annotations
@@ -46,7 +47,10 @@ class CandidateFinder:
             speed = float(np.sqrt((V ** 2).sum(axis=0)).max())
             accel = float(np.sqrt((A ** 2).sum(axis=0)).max())
             a_max = float(state.radius.max())
-            cell = 2.0 * a_max + 2.0 * (speed + accel * dt) * dt + max(skin, 0.0) * a_max
+            # the kernel's reach: closing 2 (v_max + a_max dt) dt, the skin, and with a skin its
+            # margin (|A_i| + |A_j|) dt^2 <= 2 a_max dt^2; a cell at least that wide sees every pair
+            margin = 2.0 * accel * dt * dt if skin > 0.0 else 0.0
+            cell = 2.0 * a_max + 2.0 * (speed + accel * dt) * dt + max(skin, 0.0) * a_max + margin
             if not math.isfinite(cell):
                 cell = 2.0 * a_max
             found = self._pair_search(state.R, V, A, state.radius, dt, skin, cell)

@@ -11,7 +11,8 @@ From the state at the start of the step ("collide, then stream"):
    meets its target -> v+ = v^L + J_imp/m (what streams);
 4. the load phase: the same passes on v+ + dt F^L/m, warm-started from the previous
    step -> J_load, the impulse that carries the smooth push over the step; it enters the
-   velocity update like a force (MODEL.md 4);
+   velocity update like a force (MODEL.md 4); a kinetic slide that stops within the
+   step is located there and the static test applied from the stop on;
 5. re-detection: pairs that the solved motion would bring into contact are added and
    the set is solved again, warm-started, until none is added (at most ``MAX_ROUNDS``):
    a particle slowed by the wall must stop the one behind it in the same step.
@@ -130,9 +131,37 @@ class SplitImpulses:
                                      np.concatenate([cj, nj[fresh]]))
             warm = solved
             out.rounds += 1
-        self._finish(state, dt, t, solved, out)
+        located = self._locate_stops(state, dt, solved)
+        self._finish(state, dt, t, solved, located, out)
         self.solve_seconds += time.perf_counter() - t0
         return out
+
+    def _locate_stops(self, state: State, dt: float, solved: ContactSet) -> np.ndarray:
+        """Stops within the step (MODEL.md 3 failure 3): a kinetic slide whose slip reverses
+        within the step stopped at a fraction s of it (``kernels.friction.stop_fractions``);
+        from there static friction holds if the tangential push is below mu_s P. For
+        constant forces over the step that is the cone |T| <= (s mu_d + (1 - s) mu_s) P on
+        the step's impulse (kinetic until s, static after): the load phase is solved
+        again with that cone, warm-started. Returns which contacts were located."""
+        law = self.law
+        m = solved.ci.size
+        fraction = np.empty(m)
+        found = kf.stop_fractions(solved.ci, solved.cj, solved.nrm, state.V, solved.U_end,
+                                  solved.pn_imp + solved.pn_load, solved.mu, solved.start_state,
+                                  law.friction_static, fraction)
+        located = fraction >= 0.0
+        if found == 0:
+            return located
+        s = fraction[located]
+        solved.mu[located] = s * law.friction_dynamic + (1.0 - s) * law.friction_static
+        passes = law.max_passes if law.solver == "sequential" else 1
+        v_tol = law.position_tolerance * float(state.radius.min()) / dt
+        used, ok = ki.sequential_impulses(solved.ci, solved.cj, solved.nrm, solved.target, solved.mu, state.inv_mass,
+                                          solved.U_end, solved.pn_load, solved.pt_load, passes, law.pass_tolerance,
+                                          law.relaxation, v_tol)
+        solved.passes += used
+        solved.capped += int(not ok)
+        return located
 
     def _solve_set(self, state: State, A: np.ndarray, dt: float, ci: np.ndarray, cj: np.ndarray,
                    warm: ContactSet | None) -> ContactSet:
@@ -195,7 +224,8 @@ class SplitImpulses:
                           pn_imp=pn_imp, pt_imp=pt_imp, pn_load=pn_load, pt_load=pt_load, U=U, U0=U0,
                           U_end=U_end, passes=used1 + used2, capped=int(not ok1) + int(not ok2))
 
-    def _finish(self, state: State, dt: float, t: float, solved: ContactSet, out: ContactImpulses) -> None:
+    def _finish(self, state: State, dt: float, t: float, solved: ContactSet, located: np.ndarray,
+                out: ContactImpulses) -> None:
         """Impulses per particle and the memory to keep if the step is accepted."""
         ci, cj, keys = solved.ci, solved.cj, solved.keys
         m = ci.size
@@ -213,7 +243,7 @@ class SplitImpulses:
         slide_steps = np.empty(m, np.int64)
         stopped = np.empty(m, np.bool_)
         kf.friction_update(ci, cj, solved.nrm, state.V, solved.U_end, solved.pn_imp + solved.pn_load,
-                           solved.pt_imp + solved.pt_load, solved.mu, solved.start_state, solved.gap,
+                           solved.pt_imp + solved.pt_load, solved.mu, solved.start_state, located, solved.gap,
                            solved.closing, solved.approach, solved.impact, state.radius, self.law.skin, t,
                            prev_start, prev_steps, new_state, approach, slide_start, slide_steps, stopped)
         out.stops = [(float(t + dt - prev_start[k]), int(prev_steps[k]) + 1) for k in np.nonzero(stopped)[0]]

@@ -51,11 +51,11 @@ class KickDriftKick:
         V_jump = V.copy()
         ki.kick(V, F, contacts.J_load, inv_m, 0.5 * dt, 0.5)
         R_new = np.empty_like(state.R)
-        if self.rotating:  # TEMPORARY: the old splitting, to check the restructure against the golden record
+        if self.rotating:
+            V_before = V.copy()
             bx, by, bz = self.B
-            ki.boris_rotate(V, state.charge, inv_m, bx, by, bz, 0.5 * dt)
-            ki.drift(state.R, V, dt, R_new)
-            ki.boris_rotate(V, state.charge, inv_m, bx, by, bz, 0.5 * dt)
+            ki.boris_rotate(V, state.charge, inv_m, bx, by, bz, dt)
+            ki.drift_mean(state.R, V_before, V, dt, R_new)
         else:
             ki.drift(state.R, V, dt, R_new)
         if self._mask.size != state.count:

@@ -84,9 +84,38 @@ def friction_coefficients(ci, cj, nrm, V, A, mu_red, target, closing, push, impa
 
 
 @jit
-def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_state, gap, closing, approach,
-                    impact, radius, skin, t, prev_start, prev_steps, out_state, out_approach, out_slide_start,
-                    out_slide_steps, out_stopped):
+def stop_fractions(ci, cj, nrm, V_start, V_end, pn_total, mu, start_state, mu_s, out_fraction):
+    """Where a kinetic slide stops within the step: the fraction s of the step at which
+    its slip w(t), linear from w(0) to w(dt), passes through zero (constant forces:
+    exact), for contacts that slid at the start (``start_state`` 1, mu < mu_s), carry a
+    normal impulse and whose slip reverses within the step; -1 elsewhere. Returns the
+    number of such contacts. s = |w0|^2 / (|w0|^2 - w0 . w1)."""
+    count = 0
+    for k in range(ci.size):
+        out_fraction[k] = -1.0
+        if start_state[k] != 1 or mu[k] >= mu_s or pn_total[k] <= 0.0:
+            continue
+        i = ci[k]
+        j = cj[k]
+        nx = nrm[0, k]
+        ny = nrm[1, k]
+        nz = nrm[2, k]
+        rx, ry, rz = _relative(V_start, i, j)
+        w0x, w0y, w0z = _tangential(rx, ry, rz, nx, ny, nz)
+        rx, ry, rz = _relative(V_end, i, j)
+        w1x, w1y, w1z = _tangential(rx, ry, rz, nx, ny, nz)
+        dot = w0x * w1x + w0y * w1y + w0z * w1z
+        if dot < 0.0:
+            w0sq = w0x * w0x + w0y * w0y + w0z * w0z
+            out_fraction[k] = w0sq / (w0sq - dot)
+            count += 1
+    return count
+
+
+@jit
+def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_state, located, gap, closing,
+                    approach, impact, radius, skin, t, prev_start, prev_steps, out_state, out_approach,
+                    out_slide_start, out_slide_steps, out_stopped):
     """The contact's state after the step, what it remembers, and the stops.
 
     * state: -1 unloaded (no normal impulse); 1 sliding when |pt| reached mu pn (to a
@@ -96,6 +125,9 @@ def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_s
     * slide_start / slide_steps: when the current slide began and how many steps it has
       lasted; ``out_stopped[k]`` when a slide (state 1 at the start) ended stuck.
     ``pn_total``, ``pt_total``: the step's normal (M,) and friction (3, M) impulses.
+    ``located``: contacts whose stop was located within the step and re-solved with the
+    static test there (:func:`stop_fractions`): they stopped; on the cone they broke
+    loose again and slide back (a new slide from this step), inside it they stuck.
     """
     for k in range(ci.size):
         i = ci[k]
@@ -112,7 +144,10 @@ def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_s
         reversed_slip = w0x * w1x + w0y * w1y + w0z * w1z < 0.0
         if total_n > 0.0:
             on_cone = total_t >= mu[k] * total_n * (1.0 - 1e-6) and total_t > 0.0
-            state = 1 if (on_cone and not reversed_slip) else 0
+            if located[k]:
+                state = 1 if on_cone else 0
+            else:
+                state = 1 if (on_cone and not reversed_slip) else 0
         else:
             state = -1
         out_state[k] = state
@@ -123,10 +158,10 @@ def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_s
             out_approach[k] = max(approach[k], closing[k])
         else:
             out_approach[k] = 0.0
-        continuing = start_state[k] == 1
+        continuing = start_state[k] == 1 and not located[k]
         out_slide_start[k] = prev_start[k] if continuing else t
         if state == 1:
             out_slide_steps[k] = prev_steps[k] + 1 if continuing else 1
         else:
             out_slide_steps[k] = 0
-        out_stopped[k] = continuing and state == 0
+        out_stopped[k] = located[k] or (continuing and state == 0)

@@ -1,11 +1,12 @@
-"""The golden record of the solver: results frozen before a restructure.
+"""The golden record of the solver: results frozen so that a change of results is seen.
 
 ``python -m tests.golden.record --write`` runs every case below and stores, per case,
 the figures of merit (both populations), the step statistics, the final positions and
 velocities and the energy ledger in ``tests/golden/golden.npz``; ``tests/test_golden.py``
-runs the same cases and compares. A restructure that claims "results unchanged" must
-pass it unchanged; a fix that changes a row on purpose names the row in
-``INTENDED_CHANGES`` of the test, with the reason.
+runs the same cases and compares. ``golden-before.npz`` is the record made before the
+solver restructure; the rows a later fix changed on purpose are named, with the fix,
+in ``INTENDED_CHANGES`` of the test. Re-record ``golden.npz`` only with a commit that
+says which results changed and why.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import solver
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "golden.npz"
+#: the record frozen before the solver restructure (issue 8), at commit 1f8942f's parent
+BEFORE = HERE / "golden-before.npz"
 
 _CLUSTER_200 = {"particles.count": 200, "particles.sphere_radius": 0.6, "duration": 0.3,
                 "output.d_tar": 1.2}
