@@ -58,6 +58,46 @@ def test_coarse_step_warning_fires_and_recommended_dt_passes():
     assert not fine.warnings
 
 
+def _stated_error(warning: str) -> float:
+    return float(warning.split("off by up to about", 1)[1].split("%")[0]) / 100.0
+
+
+@pytest.mark.parametrize("method, phi", [("euler", 0.5), ("fixed-phi", 1.0)])
+def test_coarse_step_warning_knows_the_order_of_the_method(method, phi):
+    # First-order methods slide s/N too far in N steps (constant deceleration: Euler's
+    # sum of v_n dt exceeds the integral by a T dt / 2 = s / N). At dt = 1 ms the slide of
+    # 52 ms takes 53 steps: about 1.9 %. The warning must say so (it used to stay silent:
+    # it assumed 100/N^2 %) and its recommended step must bring the error to 0.25 %.
+    r = run("sliding", **{"integrator.method": method, "integrator.phi": phi, "integrator.dt0": 1e-3})
+    err = abs(r.analysis["distance_error"])
+    assert 0.015 < err < 0.025
+    assert len(r.warnings) == 1 and "order 1" in r.warnings[0]
+    assert _stated_error(r.warnings[0]) == pytest.approx(err, rel=0.2)
+    recommended = float(r.warnings[0].rsplit("<=", 1)[1].split()[0])
+    fine = run("sliding", **{"integrator.method": method, "integrator.phi": phi, "integrator.dt0": recommended})
+    assert abs(fine.analysis["distance_error"]) < 3e-3
+    # the trapezoidal rule at the same step is second order: no warning, and it is right
+    trapezoid = run("sliding", **{"integrator.method": "fixed-phi", "integrator.dt0": 1e-3})
+    assert not trapezoid.warnings and abs(trapezoid.analysis["distance_error"]) < 1e-3
+
+
+@pytest.mark.parametrize("mu_s, comes_back", [(0.10, True), (0.14, False)])
+def test_spring_pair_static_test_at_a_stop_within_the_step(mu_s, comes_back):
+    # MODEL 8.2 with mu_d = 0.05, k = 500, E = 1000: u_max = -c + sqrt(c^2 + m v0^2/(2k)),
+    # c = mu_d q E / (2k) = 0.05, m v0^2 / (2k) = 1.0472 * 25 / 1000: u_max = 0.11935 m; the
+    # spring pulls each with 2 k u_max = 119.4 N against the static limit mu_s q E: with
+    # mu_s = 0.10 (100 N) they come back, with 0.14 (140 N) they stay. The stop falls inside
+    # a step; the static test must be made there (it used to see the overshoot and let go).
+    r = run("spring-pair", **{"contact.friction_dynamic": 0.05, "contact.friction_static": mu_s,
+                              "duration": 0.15})
+    a, b = r.traces[0], r.traces[1]
+    u = 0.5 * (np.linalg.norm(b[:, 1:4] - a[:, 1:4], axis=1) - 0.5)
+    assert u.max() == pytest.approx(0.11935, rel=5e-3)
+    assert (u[-1] < u.max() - 1e-3 * u.max()) == comes_back
+    if not comes_back:
+        assert np.abs(b[-20:, 4:7] - a[-20:, 4:7]).max() < 1e-6  # at rest, held by static friction
+
+
 def test_friction_off_makes_sliding_fail():
     # The check can fail: without friction the particle never stops.
     r = run("sliding", **{"contact.friction_dynamic": 0.0, "contact.friction_static": 0.0})

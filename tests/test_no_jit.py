@@ -1,0 +1,54 @@
+"""The compiled kernels against the same code run as plain Python (``NUMBA_DISABLE_JIT=1``).
+
+With the JIT disabled every kernel and every law runs as the readable Python it is
+written in: the slow reference implementation. A small scene that touches the near
+field, fields, the wall, contacts with friction and removal must give the same result
+both ways (to 1e-9 relative: fastmath reassociates sums in the compiled code, so bit
+identity is not expected). The iterations run to round-off (TOL and the contact passes'
+tolerance 1e-13): at the default tolerances a different last bit can stop an iteration one
+pass earlier and the runs differ by about the tolerance, which says nothing about the code.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CODE = """
+import json, solver
+out = {}
+for name, over in (("cluster-impact", {"particles.count": 12, "particles.sphere_radius": 0.25,
+                                       "duration": 0.03, "particles.center": [5.6, 0, 0],
+                                       "integrator.tol": 1e-13, "contact.pass_tolerance": 1e-13,
+                                       "contact.position_tolerance": 0.0}),
+                   ("stack", {"duration": 0.02}), ("sliding", {"duration": 0.02}),
+                   ("gyration", {"integrator.method": "boris", "duration": 0.02, "integrator.dt0": 0.002})):
+    r = solver.run(solver.load_scene(name, over))
+    out[name] = {"positions": r.positions.tolist(), "velocities": r.velocities.tolist(),
+                 "accepted": r.steps["accepted"], "status": r.status}
+print(json.dumps(out))
+"""
+
+
+def _run(disable: bool) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_DISABLE_JIT": "1" if disable else "0"}
+    out = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, env=env, check=True,
+                         timeout=600)
+    return json.loads(out.stdout)
+
+
+def test_plain_python_equals_the_compiled_run():
+    compiled, plain = _run(False), _run(True)
+    assert compiled.keys() == plain.keys()
+    for name in compiled:
+        a, b = compiled[name], plain[name]
+        assert a["status"] == b["status"] == "done", name
+        assert a["accepted"] == b["accepted"], name
+        for key in ("positions", "velocities"):
+            x, y = np.asarray(a[key]), np.asarray(b[key])
+            np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-12, err_msg=f"{name} {key}")
