@@ -105,7 +105,8 @@ def test_wall_kernels_are_the_law():
     ci, cj = np.arange(4), np.full(4, -1)
     detection.contact_geometry(ci, cj, R, np.zeros((3, 4)), np.zeros((3, 4)), radius, np.ones(4), 6.0, -1.0,
                                nrm, gap, closing, push, mu_red)
-    assert gap.tolist() == [wall.wall_gap(xi, 0.05, 6.0, -1.0) for xi in x]
+    # fastmath may reassociate (6 - x) - a into 6 - (x + a): equal to round-off
+    np.testing.assert_allclose(gap, [wall.wall_gap(xi, 0.05, 6.0, -1.0) for xi in x], rtol=0, atol=1e-15)
 
 
 def test_contact_targets_use_the_restitution_and_bounce_laws():
