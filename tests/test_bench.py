@@ -6,9 +6,12 @@
 import numpy as np
 import pytest
 
-from solver.bench import PAPER_LITERAL, scene_benchmark
+from solver.bench import scene_benchmark
+from solver.scene import load_setting
 from solver.bench_kernels import kernel_benchmark
 from sweep.bench import DISPATCH_LATENCY, replay
+
+PAPER_LITERAL = load_setting("paper-literal")
 
 
 def test_kernel_benchmark_reports_all_three_implementations():

@@ -20,14 +20,12 @@ from __future__ import annotations
 
 from ..forces import ForceModel
 from ..scene import Scene
+from ..scene.tables import METHODS
 from ..state import State
 from .base import Attempt, SimulationError
 from .control import StepControl, step_factor
 from .kdk import Boris, Verlet
 from .phi import PhiRule
-
-METHODS = ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris")
-
 
 def make_integrator(scene: Scene, state: State):
     """(integrator, force model, step control) for the scene's method: the one place

@@ -146,6 +146,10 @@ class Contact:
         return RestitutionLaw.resolve(self.law, self.restitution, self.restitution_min, self.v_star)
 
 
+#: the integrators (``solver/integrators`` maps each name to its class)
+METHODS = ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Integrator:
     """Time stepping [MODEL.md 4, 5].

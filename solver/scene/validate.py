@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .checks import _check_range, _choice, _fail
-from .tables import ANALYSES, Scene
+from .tables import ANALYSES, METHODS, Scene
 
 def validate(scene: Scene) -> None:
     """Check every value against its allowed range; raise :class:`SceneError`."""
@@ -92,7 +92,7 @@ def validate(scene: Scene) -> None:
         _check_range("contact.relaxation", c.relaxation, 0.0, 2.0, low_open=True, high_open=True)
 
     g = scene.integrator
-    _choice("integrator.method", g.method, ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris"))
+    _choice("integrator.method", g.method, METHODS)
     _check_range("integrator.phi", g.phi, 0.0, 1.0)
     _check_range("integrator.dt0", g.dt0, 0.0, low_open=True)
     _check_range("integrator.dt_max", g.dt_max, 0.0, low_open=True)

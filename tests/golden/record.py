@@ -26,11 +26,7 @@ BEFORE = HERE / "golden-before.npz"
 
 _CLUSTER_200 = {"particles.count": 200, "particles.sphere_radius": 0.6, "duration": 0.3,
                 "output.d_tar": 1.2}
-_PAPER_LITERAL = {
-    "contact.rule": "paper", "contact.solver": "single-pass", "integrator.impulse_entry": "paper",
-    "integrator.step_law": "paper", "integrator.predictor": "none", "integrator.field_edge": "iterate",
-    "integrator.max_rejections": 100000,
-}
+_PAPER_LITERAL = solver.load_setting("paper-literal")
 
 #: name -> (preset, overrides)
 CASES: dict[str, tuple[str, dict]] = {

@@ -18,7 +18,7 @@ the best of ``repeats`` runs), one curve per integrator/setting:
     The reference is confirmed by one more halving (dt_max/32, scored the same way).
 
 Settings: the default (adaptive phi, dt_max = 2.5e-3, TOL = 1e-3), the same with a tight
-TOL, the paper's scheme taken literally (``solver.bench.PAPER_LITERAL``), fixed-step phi
+TOL, the paper's scheme taken literally (the named setting ``paper-literal``), fixed-step phi
 = 1/2, forward Euler, Verlet (no B), Boris; each over a few step sizes.
 """
 
@@ -29,12 +29,14 @@ import time
 
 import numpy as np
 
-from solver.bench import PAPER_LITERAL
+from solver.scene import load_setting
 
 from .. import exact
 from ..cases import gyration as gy
 from ..cases import spring_pair as sp
 from ..common import MASS, RADIUS, plain, run_scene
+
+PAPER_LITERAL = load_setting("paper-literal")
 
 D = 2.5e-3
 #: The printed step law can return a factor of exactly 1 after a rejection (err stalls at
