@@ -154,7 +154,8 @@ class SplitImpulses:
             return located
         s = fraction[located]
         solved.mu[located] = s * law.friction_dynamic + (1.0 - s) * law.friction_static
-        passes = law.max_passes if law.solver == "sequential" else 1
+        # warm-started from the solved load phase: at most the load phase's warm budget
+        passes = min(law.max_passes, law.max_passes_load) if law.solver == "sequential" else 1
         v_tol = law.position_tolerance * float(state.radius.min()) / dt
         used, ok = ki.sequential_impulses(solved.ci, solved.cj, solved.nrm, solved.target, solved.mu, state.inv_mass,
                                           solved.U_end, solved.pn_load, solved.pt_load, passes, law.pass_tolerance,
