@@ -32,10 +32,12 @@ def stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
     Threshold: stopped means ``v_along <= 1e-9 |v0|``. Since the sign of a sample, not
     the threshold, picks extrapolation or interpolation, the threshold only has to catch
     round-off: the stick gives exactly zero, and the projection (or a spring pair's
-    half-difference) of a stuck velocity leaves round-off far below 1e-9 |v0| (at most
-    4e-19 |v0| measured on the verification runs), while a sliding sample that slow lies
-    within about 1e-9 T of the stop T anyway. The solver's former 1e-6 mattered only
-    because it made that choice (a stuck pair creeping back faster was interpolated).
+    half-difference) of a stuck velocity leaves round-off of either sign (up to 9e-19 |v0|
+    measured on the verification runs, so a zero threshold would miss a stop), far below
+    1e-9 |v0|, while a sliding sample that slow lies within about 1e-9 T of the stop T
+    anyway (any threshold from 1e-12 to 1e-6 gives the same stops on those runs). The
+    solver's former 1e-6 mattered only because it made that choice (a stuck pair
+    creeping back faster than 1e-6 v0 was interpolated across the stop).
     """
     t = np.asarray(t, float)
     v_along = np.asarray(v_along, float)

@@ -98,6 +98,21 @@ class Sweep:
         return count * duration * (1.0 + strength)
 
 
+def check_base_scene(sweep: Sweep) -> None:
+    """Refuse a base scene whose particles cannot be placed (RSA), before anything runs.
+
+    :func:`load_sweep` validates the base scene's values but does not pack it; ``python
+    -m sweep run`` and ``python -m sweep submit`` both call this first. Raises
+    :class:`SweepError` ``base scene: <why>``.
+    """
+    from solver.state import initial_state
+
+    try:
+        initial_state(scene_from_dict(sweep.base_dict))
+    except SceneError as exc:
+        raise SweepError(f"base scene: {exc}") from None
+
+
 def _vector(key: str, value: Any) -> list[float]:
     if isinstance(value, (list, tuple)) and len(value) == 3 and all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):

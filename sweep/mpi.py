@@ -1,4 +1,4 @@
-"""Running a sweep over MPI ranks: the only module that imports mpi4py.
+"""Running a sweep over MPI ranks: the only module that imports mpi4py.MPI (which starts MPI).
 
 Rank 0 is both the writer and a worker: its main thread runs points like every other
 rank, while a coordinator thread hands out point indices on request and writes the rows
@@ -26,7 +26,9 @@ import threading
 import time
 from pathlib import Path
 
-from .grid import Sweep, SweepError, load_sweep
+from solver.provenance import library_versions
+
+from .grid import Sweep, SweepError, check_base_scene, load_sweep
 from .point import code_version, run_point
 from .store import LockFile, Store
 
@@ -267,7 +269,7 @@ def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool
         try:
             if not Path(out).resolve().parent.is_dir():
                 raise SweepError(f"--out '{out}': its folder does not exist")
-            _check_base(sweep)
+            check_base_scene(sweep)
             lock.acquire()
             store = Store(out, sweep, force=force)
             # batch the writes only where one writer could not keep up with every rank; after
@@ -311,17 +313,6 @@ def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool
         if comm is not None and size > 1:
             comm.Abort(EXIT_FAILED_POINTS)
         return EXIT_FAILED_POINTS
-
-
-def _check_base(sweep: Sweep) -> None:
-    """The base scene's particles can be placed (RSA), before anything runs."""
-    from solver.scene import SceneError, scene_from_dict
-    from solver.state import initial_state
-
-    try:
-        initial_state(scene_from_dict(sweep.base_dict))
-    except SceneError as exc:
-        raise SweepError(f"base scene: {exc}") from None
 
 
 def _worker(comm, sweep: Sweep) -> int:
@@ -425,7 +416,7 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
     store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts),
                      "job_id": os.environ.get("SLURM_JOB_ID", ""),
                      "command": " ".join(sys.argv), "code_version": code_version(),
-                     **_library_versions(), "planned": len(order), "already_done": already})
+                     **library_versions(), "planned": len(order), "already_done": already})
 
     def on_signal(signum, frame):
         coord.request_stop(f"received {signal.Signals(signum).name}")
@@ -504,21 +495,4 @@ def _count(hosts: list[str]) -> dict[str, int]:
     out: dict[str, int] = {}
     for h in hosts:
         out[h] = out.get(h, 0) + 1
-    return out
-
-
-def _library_versions() -> dict:
-    import h5py
-    import numba
-    import numpy
-
-    out = {"numpy": numpy.__version__, "numba": numba.__version__, "h5py": h5py.__version__}
-    try:
-        from mpi4py import MPI
-        from mpi4py import __version__ as mpi4py_version
-
-        out["mpi4py"] = mpi4py_version
-        out["mpi_library"] = MPI.Get_library_version().splitlines()[0].strip()
-    except ImportError:
-        out["mpi4py"] = "absent"
     return out

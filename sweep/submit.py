@@ -34,7 +34,7 @@ import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
 
-from .grid import Sweep, SweepError, load_sweep
+from .grid import Sweep, SweepError, check_base_scene, load_sweep
 
 TEMPLATES = Path(__file__).resolve().parents[1] / "slurm"
 PLAIN_TEMPLATE = "sweep.sbatch"
@@ -143,17 +143,6 @@ def _python(args) -> str:
     return path
 
 
-def _check_base(sweep: Sweep) -> None:
-    """The base scene's particles can be placed (what the sweep checks before it runs)."""
-    from solver.scene import SceneError, scene_from_dict
-    from solver.state import initial_state
-
-    try:
-        initial_state(scene_from_dict(sweep.base_dict))
-    except SceneError as exc:
-        raise SweepError(f"base scene: {exc}") from None
-
-
 def _check_results(out: Path, sweep: Sweep) -> None:
     if not out.parent.is_dir():
         raise SweepError(f"--out '{out}': its folder does not exist")
@@ -193,7 +182,7 @@ def render(args) -> Job:
     """Validate the arguments and the sweep file; the batch script (nothing is submitted)."""
     sweep_path = os.path.abspath(_check_text("sweep file", args.sweep))
     sweep = load_sweep(sweep_path)
-    _check_base(sweep)
+    check_base_scene(sweep)
     out = Path(os.path.abspath(_check_text("--out", args.out)))
     if "\\" in str(out):
         raise SweepError(f"--out '{out}': a backslash would turn off Slurm's %j in the log file name")

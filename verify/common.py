@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 import solver
+from solver.analysis import stop_time as stop_time  # re-exported for the cases
 from solver.scene import apply_overrides, read_scene_dict, scene_from_dict
 
 RHO = 2000.0
@@ -183,35 +184,6 @@ def plain(value):
 
 
 # ---------------------------------------------------------------- measurements from traces
-
-
-def stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
-    """First time the speed along the initial direction reaches zero (s).
-
-    A friction stop sets the velocity to exactly zero at the end of a step, so the stop
-    lies inside the step before the first zero sample: it is extrapolated from the last
-    two sliding samples (exact for a constant deceleration, MODEL.md 8.1, and second-order
-    for the curved u(t) of 8.2). Where the velocity changes sign instead (the spring pulls
-    it through zero) the same extrapolation is used, since the deceleration jumps at the
-    stop; with fewer than two sliding samples the crossing is interpolated linearly.
-    """
-    t = np.asarray(t, float)
-    v_along = np.asarray(v_along, float)
-    tiny = 1e-9 * max(abs(v0), 1e-300)
-    hit = np.nonzero(v_along <= tiny)[0]
-    if hit.size == 0:
-        return None
-    k = int(hit[0])
-    if k == 0:
-        return float(t[0])
-    t1, t2, s1, s2 = t[k - 2], t[k - 1], v_along[k - 2], v_along[k - 1]
-    if k >= 2 and s1 > s2 > 0.0:
-        # from the sliding side: the deceleration jumps at the stop (friction turns static
-        # or flips with the motion), so interpolating across it would be first-order biased
-        return float(min(max(t2 + s2 * (t2 - t1) / (s1 - s2), t2), t[k]))
-    if v_along[k] < -tiny:
-        return float(t[k - 1] + v_along[k - 1] * (t[k] - t[k - 1]) / (v_along[k - 1] - v_along[k]))
-    return float(t[k])
 
 
 def observed_order(dts, errors) -> dict:
