@@ -98,35 +98,50 @@ class StepStatistics:
 
 
 class EnergyLedger:
-    """Rows (t, kinetic, near_field, spring, field, penalty, total, work_contact,
+    """Rows (t, kinetic, near_field, spring, field, contact, total, work_contact,
     energy_removed) in J; total + dissipated work is constant up to the time
-    discretisation error (MODEL.md 9)."""
+    discretisation error (MODEL.md 9). ``contact``: the energy stored in contact springs
+    (the wall penalty; with soft contacts their normal and tangential springs, from
+    ``stored``); ``work_contact``: the work of the contacts that is not stored, i.e. minus
+    what restitution, friction and dashpots dissipated."""
 
     COLUMNS = ("t", "kinetic", *LEDGER_COLUMNS, "total", "work_contact", "energy_removed")
 
-    def __init__(self, forces: ForceModel, every: int):
+    def __init__(self, forces: ForceModel, every: int, stored=None):
         self.forces = forces
         self.every = every
+        #: energy (J) stored in the contacts' own springs (soft contacts), or None
+        self.stored = stored
         self.rows: list[tuple] = []
         self.work_contact = 0.0
         self.energy_removed = 0.0
 
+    def energies(self, state: State) -> dict[str, float]:
+        parts = self.forces.energies(state)
+        if self.stored is not None:
+            parts["contact"] += float(self.stored(state))
+        return parts
+
     def energy(self, state: State) -> float:
-        return float(body.kinetic_energy(state.V, state.mass)) + sum(self.forces.energies(state).values())
+        return float(body.kinetic_energy(state.V, state.mass)) + sum(self.energies(state).values())
 
     def book_contacts(self, state: State, R_end: np.ndarray, V_jump: np.ndarray,
-                      impulses: ContactImpulses, dt: float) -> None:
-        """The contacts' work in an accepted step: the kinetic change of the jump, and the
-        load impulse spread over the step's displacement."""
+                      impulses: ContactImpulses, dt: float, force_work: float = 0.0) -> None:
+        """The contacts' work in an accepted step: the kinetic change of the jump, the
+        load impulse spread over the step's displacement, and the work of contact forces
+        (soft contacts: what their forces did less what their springs stored, summed over
+        the sub-steps by the integrator)."""
         self.work_contact += ki.kinetic_change(state.V, V_jump, state.mass)
-        if impulses.count:
+        if impulses.count and impulses.ci is not None:
             self.work_contact += ki.impulse_work(impulses.J_load, state.R, R_end, dt)
+        if force_work:
+            self.work_contact += force_work
 
     def book_removal(self, before: float, after: float) -> None:
         self.energy_removed += before - after
 
     def record(self, state: State) -> None:
-        parts = self.forces.energies(state)
+        parts = self.energies(state)
         kinetic = float(body.kinetic_energy(state.V, state.mass))
         total = kinetic + sum(parts.values())
         self.rows.append((state.t, kinetic, *(parts[c] for c in LEDGER_COLUMNS), total, self.work_contact,

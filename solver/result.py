@@ -47,6 +47,8 @@ class RunResult:
     traces: dict = field(default_factory=dict)
     dt_series: np.ndarray = field(default_factory=lambda: np.zeros(0))
     complete: bool = True
+    #: the contact model and its parameters as run (stiffness, contact time, sub-step ...)
+    contact_model: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         """A JSON-ready summary (what ``solver run --json`` prints)."""
@@ -55,7 +57,7 @@ class RunResult:
             "complete": self.complete, "t": self.t, "fom": self.fom,
             "fom_deposited": self.fom_deposited, "steps": self.steps, "ledger": self.ledger,
             "overlap": self.overlap, "timing": self.timing, "warnings": self.warnings,
-            "analysis": self.analysis, "wall_time_s": self.wall_time_s,
+            "analysis": self.analysis, "wall_time_s": self.wall_time_s, "contact_model": self.contact_model,
         })
 
 
@@ -142,6 +144,11 @@ def overlap_report(scene: Scene, state: State, contacts, run_max_overlap: float,
                    ) -> dict:
     """Final and run-wide largest pair overlaps and wall penetrations (fractions of the radius)."""
     largest, mean, count = contacts.overlaps(state) if contacts is not None else (0.0, 0.0, 0)
+    if contacts is not None and hasattr(contacts, "describe"):
+        # a model that tracks its overlaps inside its sub-steps sees the deepest ones
+        seen = contacts.describe()
+        run_max_overlap = max(run_max_overlap, seen.get("run_max_pair_overlap", 0.0))
+        run_max_penetration = max(run_max_penetration, seen.get("run_max_wall_penetration", 0.0))
     if scene.wall is not None and state.count:
         w = scene.wall
         _, deepest, mean_pen = body.wall_penalty_energy(state.R, state.radius, w.x, float(w.facing), 1.0, 1.0)

@@ -17,6 +17,7 @@ whatever was computed is kept in the :class:`~solver.result.RunResult`.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -52,8 +53,11 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
     initial_count = state.count
     integrator, forces, control = make_integrator(scene, state)
     contacts = make_contact_model(scene, state)
+    if hasattr(integrator, "contacts"):
+        integrator.contacts = contacts  # respa steps the soft contacts in its sub-steps
+    step_limit = getattr(integrator, "step_limit", None)
     stats, stops, recorder = StepStatistics(), FrictionStops(), Recorder(scene)
-    ledger = EnergyLedger(forces, scene.output.ledger_every)
+    ledger = EnergyLedger(forces, scene.output.ledger_every, getattr(contacts, "stored_energy", None))
     bar = Progress(scene.duration, progress)
     removed_ids: list[int] = []
 
@@ -80,7 +84,7 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
                 status, message = "timeout", f"wall-time budget of {scene.budget.wall_time:g} s reached"
                 break
             where = f"t = {state.t:.6g} s, step {stats.accepted + 1}"
-            dt = control.next_dt(scene.duration - state.t)
+            dt = control.next_dt(scene.duration - state.t, step_limit(state) if step_limit else math.inf)
             stats.attempts += 1
             # 1. contacts from the start state
             if contacts is None:
@@ -93,7 +97,7 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
                 continue
             _check_finite(attempt, where, scene.integrator.method)
             # 4. commit
-            ledger.book_contacts(state, attempt.R, attempt.V_jump, impulses, dt)
+            ledger.book_contacts(state, attempt.R, attempt.V_jump, impulses, dt, attempt.contact_work)
             stats.contacts(impulses)
             stops.step(impulses)
             if contacts is not None:
@@ -104,7 +108,7 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
             if scene.wall is not None and _remove_outside(scene, state, removed_ids, ledger):
                 forces.rebuild(state)
                 if contacts is not None:
-                    contacts.reset()
+                    contacts.reset(state)
             fresh = attempt.F_end is not None and attempt.F_end.shape == state.R.shape
             F = attempt.F_end if fresh else smooth_force()
             ledger.step(state, stats.accepted)
@@ -145,6 +149,7 @@ def _result(scene, state, initial_count, removed_ids, status, message, wall, *, 
         timing=res.timing_report(wall, forces.kernel_seconds, contacts),
         warnings=res.coarse_step_warnings(scene, state, stops.stops, integrator.order, integrator.adaptive),
         analysis={}, wall_time_s=wall, snapshots=recorder.snapshots, traces=recorder.traces(),
-        dt_series=np.asarray(stats.dt_history), complete=status == "done")
+        dt_series=np.asarray(stats.dt_history), complete=status == "done",
+        contact_model=contacts.describe() if contacts is not None else {"model": "none"})
     result.analysis = analyse(result)
     return result

@@ -147,6 +147,10 @@ def _penalty_energy(scene: Scene, state: State) -> float:
                                           w.penalty_exponent)[0])
 
 
+def _soft(scene: Scene) -> bool:
+    return scene.contact is not None and scene.contact.model == "soft"
+
+
 TERMS: tuple[Term, ...] = (
     Term("near_field", lambda s: s.near_field is not None, _pair_force, _pair_energy, "near_field"),
     Term("near_field_augment", lambda s: s.near_field is not None and s.near_field.augment_alpha != 0.0,
@@ -156,14 +160,16 @@ TERMS: tuple[Term, ...] = (
     Term("electric", lambda s: s.field is not None and any(s.field.E), _electric_force, _electric_energy,
          "field"),
     Term("magnetic", lambda s: s.field is not None and any(s.field.B), _magnetic_force),
-    Term("wall_penalty", lambda s: s.wall is not None and s.wall.penalty_stiffness > 0.0, _penalty_force,
-         _penalty_energy, "penalty"),
+    # the penalty is the impulse model's backstop; a soft wall contact needs none
+    Term("wall_penalty", lambda s: s.wall is not None and s.wall.penalty_stiffness > 0.0 and not _soft(s),
+         _penalty_force, _penalty_energy, "contact"),
     Term("wall_contact", lambda s: s.wall is not None and s.contact is not None and s.contact.wall),
     Term("particle_contact", lambda s: s.contact is not None and s.contact.particles),
 )
 
-#: the ledger's potential-energy columns, in the order of its rows
-LEDGER_COLUMNS = ("near_field", "spring", "field", "penalty")
+#: the ledger's potential-energy columns, in the order of its rows; "contact" is the energy
+#: stored in contact springs: the wall penalty's (impulse model) or the soft contacts'
+LEDGER_COLUMNS = ("near_field", "spring", "field", "contact")
 
 
 def active_terms(scene: Scene) -> list[Term]:

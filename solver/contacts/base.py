@@ -9,7 +9,7 @@ maps the name to the class) and the step loop talks to it through four calls:
   velocity moves the positions (0.5 for Verlet and Boris);
 * ``commit(impulses)``: the attempt was accepted, remember what it needs to
   (rejected attempts leave no trace);
-* ``reset()``: the particle set changed (removal compacts the arrays): forget;
+* ``reset(state)``: the particle set changed (removal compacts the arrays);
 * ``overlaps(state) -> (largest, mean, count)``: pair overlaps as fractions of the radius.
 
 Impulse models (the split rule, the paper's rule) return per-particle impulses that the
@@ -71,7 +71,7 @@ class ContactModel(Protocol):
     def commit(self, impulses: ContactImpulses) -> None:
         ...
 
-    def reset(self) -> None:
+    def reset(self, state: State) -> None:
         ...
 
     def overlaps(self, state: State) -> tuple[float, float, int]:

@@ -39,11 +39,15 @@ class PaperImpulses:
     def commit(self, impulses: ContactImpulses) -> None:
         pass
 
-    def reset(self) -> None:
+    def reset(self, state: State) -> None:
         pass
 
     def overlaps(self, state: State) -> tuple[float, float, int]:
         return self.finder.overlaps(state)
+
+    def describe(self) -> dict:
+        """What the run reports about its contact model."""
+        return {"model": "impulse", "rule": "paper", "gamma": self.law.gamma}
 
     def resolve(self, state: State, A: np.ndarray, dt: float, t: float, phi: float) -> ContactImpulses:
         n = state.count

@@ -99,11 +99,17 @@ class SplitImpulses:
         if impulses.memory is not None:
             self.memory = impulses.memory
 
-    def reset(self) -> None:
+    def reset(self, state: State) -> None:
         self.memory = ContactMemory()
 
     def overlaps(self, state: State) -> tuple[float, float, int]:
         return self.finder.overlaps(state)
+
+    def describe(self) -> dict:
+        """What the run reports about its contact model."""
+        c = self.law
+        return {"model": "impulse", "rule": "split", "solver": c.solver, "skin_radii": c.skin,
+                "slop_radii": c.slop, "bias": c.bias}
 
     def resolve(self, state: State, A: np.ndarray, dt: float, t: float, phi: float) -> ContactImpulses:
         n = state.count

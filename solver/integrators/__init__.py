@@ -8,6 +8,8 @@ fixed-phi      the same rule                                         dt0
 euler          the phi-rule at phi = 0 (explicit forward Euler)      dt0
 verlet         velocity Verlet (no B)                                dt0
 boris          Boris pusher (kick, one rotation, kick)               dt0
+respa          outer kicks of the near field, sub-stepped soft       displacement
+               contacts, q E and B rotation (soft contacts only)     rule
 =============  ====================================================  ========
 
 Every integrator offers ``attempt(state, F, contacts, dt, where) -> Attempt`` and the
@@ -26,6 +28,7 @@ from .base import Attempt, SimulationError
 from .control import StepControl, step_factor
 from .kdk import Boris, Verlet
 from .phi import PhiRule
+from .respa import Respa
 
 def make_integrator(scene: Scene, state: State):
     """(integrator, force model, step control) for the scene's method: the one place
@@ -36,13 +39,17 @@ def make_integrator(scene: Scene, state: State):
         forces = ForceModel(scene, state, PhiRule.leave_out)
         phi = 0.0 if method == "euler" else g.phi
         integrator = PhiRule(scene, forces, adaptive=method == "adaptive-phi", phi=phi)
+    elif method == "respa":
+        forces = ForceModel(scene, state, Respa.leave_out)
+        integrator = Respa(scene, forces)
     elif method in ("verlet", "boris"):
         cls = Verlet if method == "verlet" else Boris
         forces = ForceModel(scene, state, cls.leave_out)
         integrator = cls(scene, forces)
     else:  # the scene validates the name; this guards the registry against drift
         raise ValueError(f"integrator.method = {method!r}: allowed: {', '.join(METHODS)}")
-    return integrator, forces, StepControl(g, integrator.adaptive)
+    base = g.outer_dt if method == "respa" else g.dt0
+    return integrator, forces, StepControl(g, integrator.adaptive, base)
 
 
 __all__ = ["METHODS", "Attempt", "SimulationError", "StepControl", "make_integrator", "step_factor"]

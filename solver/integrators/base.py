@@ -24,6 +24,7 @@ class Attempt:
     positions (kick-drift-kick methods; the step loop then reuses it). ``K``: the last
     fixed-point iteration, ``err_1``/``err``: the error measure after the first and the
     last one (MODEL.md 4), ``converged``: whether the attempt can be accepted.
+    ``contact_work``: the work of contact forces that act as forces (soft contacts).
     """
 
     dt: float
@@ -36,3 +37,5 @@ class Attempt:
     err_1: float = 0.0
     err: float = 0.0
     converged: bool = True
+    #: work (J) done by contact forces inside the attempt (soft contacts, sub-stepped)
+    contact_work: float = 0.0

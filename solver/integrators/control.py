@@ -51,15 +51,18 @@ class StepControl:
     count rejections.
     """
 
-    def __init__(self, g: Integrator, adaptive: bool):
+    def __init__(self, g: Integrator, adaptive: bool, base_dt: float | None = None):
         self.g = g
         self.adaptive = adaptive
+        self.base_dt = g.dt0 if base_dt is None else base_dt
         self.dt = g.dt0
         self.rejected = 0
         self.rejections_in_row = 0
 
-    def next_dt(self, remaining: float) -> float:
-        dt = min(self.dt, remaining) if self.adaptive else min(self.g.dt0, remaining)
+    def next_dt(self, remaining: float, limit: float = math.inf) -> float:
+        """The next attempt's step: the controller's (adaptive) or the fixed base step,
+        at most ``limit`` (a physical step limit) and the time remaining."""
+        dt = min(self.dt if self.adaptive else self.base_dt, limit, remaining)
         if remaining - dt < 1e-9 * dt:
             dt = remaining
         return dt

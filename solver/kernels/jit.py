@@ -19,7 +19,9 @@ reference that ``tests/test_no_jit.py`` compares with the compiled run).
 
 from __future__ import annotations
 
+import inspect
 import os
+import types
 
 import numba
 
@@ -48,10 +50,25 @@ def law(function):
     """The compiled form of a pure law of ``solver/laws`` for kernels to call.
 
     One dispatcher per law (so every kernel calls the same compiled function), cached
-    on disk like the kernels: the laws are top-level functions, not closures.
+    on disk like the kernels: the laws are top-level functions, not closures. A law may
+    call other laws of its module (plain Python there): the compiled copy sees their
+    compiled forms instead.
     """
     key = (function.__module__, function.__qualname__)
     if key not in _LAWS:
+        names = set(function.__code__.co_names)
+        calls = {name: value for name, value in function.__globals__.items()
+                 if name in names and inspect.isfunction(value) and value is not function
+                 and value.__module__ == function.__module__}
+        if calls:
+            scope = dict(function.__globals__)
+            scope.update({name: law(value) for name, value in calls.items()})
+            copy = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__,
+                                      function.__closure__)
+            copy.__module__ = function.__module__
+            copy.__qualname__ = function.__qualname__
+            copy.__doc__ = function.__doc__
+            function = copy
         _LAWS[key] = jit(function)
     return _LAWS[key]
 

@@ -102,7 +102,17 @@ class Wall:
 
 @dataclass(frozen=True, kw_only=True)
 class Contact:
-    """Impulsive contacts [MODEL.md 3]: restitution, stick/slip friction, solver.
+    """Contacts [MODEL.md 3, 10]: restitution, stick/slip friction, the contact model.
+
+    ``model = "impulse"`` (default): impulsive contacts resolved once per step by
+    ``rule`` (below). ``model = "soft"``: regularised spheres (MODEL.md 10), a linear
+    spring-dashpot clipped at zero with the damping that gives the law's e, Cundall-Strack
+    friction; needs ``integrator.method = "respa"``. Its stiffness: ``stiffness`` (N/m),
+    or when 0 the one at which two reference spheres meeting at ``approach_speed`` (m/s;
+    0: the largest initial speed) overlap by at most ``max_overlap`` radii; k_t =
+    ``tangential_stiffness`` k_n; tangential damping c_t = ``tangential_damping`` c_n;
+    sub-step ``substep_fraction`` of the contact time; neighbour list skin
+    ``neighbour_skin`` radii.
 
     Restitution law ``velocity``: e = max(e0 (1 - dv_n / v_star), e_min) with
     e0 = ``restitution``; ``constant``: e = ``restitution`` for every impact.
@@ -139,6 +149,14 @@ class Contact:
     rule: str = "split"
     particles: bool = True
     wall: bool = True
+    model: str = "impulse"
+    stiffness: float = 0.0
+    max_overlap: float = 0.01
+    approach_speed: float = 0.0
+    tangential_stiffness: float = 2.0 / 7.0
+    tangential_damping: float = 1.0
+    substep_fraction: float = 0.05
+    neighbour_skin: float = 0.2
 
     @property
     def restitution_law(self) -> RestitutionLaw:
@@ -147,7 +165,9 @@ class Contact:
 
 
 #: the integrators (``solver/integrators`` maps each name to its class)
-METHODS = ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris")
+METHODS = ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris", "respa")
+#: the contact models (``solver/contacts`` maps each to its class)
+CONTACT_MODELS = ("impulse", "soft")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,6 +188,12 @@ class Integrator:
     position, once per attempt) or ``iterate`` (re-decided every iteration).
     ``tol`` (TOL), ``k_desired`` (K_d), ``p``: the step control; ``max_iterations``:
     the cap for fixed-step iteration; ``dt_min``, ``max_rejections``: failure guards.
+    ``respa`` (soft contacts): outer steps of at most ``outer_dt`` (s) and of at most
+    ``outer_displacement`` radii of travel for the fastest particle; the contacts, q E
+    and the rotation about B in sub-steps (MODEL.md 10). An outer kick of a slow force
+    F is a velocity jump F dt / (2m) that resting contacts must absorb: at the 2.5e-3 s of
+    dt_max the near field kicked deposits (and the verification spring slid a pair that
+    static friction must hold), at 1e-4 s it did not.
     ``resolution_steps``: a friction stop or gyration turn resolved by fewer steps
     than this triggers the coarse-step warning.
     """
@@ -189,6 +215,8 @@ class Integrator:
     predictor: str = "explicit"
     field_edge: str = "frozen"
     resolution_steps: int = 20
+    outer_displacement: float = 0.1
+    outer_dt: float = 1.0e-4
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .checks import _check_range, _choice, _fail
-from .tables import ANALYSES, METHODS, Scene
+from .tables import ANALYSES, CONTACT_MODELS, METHODS, Scene
 
 def validate(scene: Scene) -> None:
     """Check every value against its allowed range; raise :class:`SceneError`."""
@@ -90,9 +90,29 @@ def validate(scene: Scene) -> None:
         _check_range("contact.pass_tolerance", c.pass_tolerance, 0.0, low_open=True)
         _check_range("contact.position_tolerance", c.position_tolerance, 0.0)
         _check_range("contact.relaxation", c.relaxation, 0.0, 2.0, low_open=True, high_open=True)
+        _choice("contact.model", c.model, CONTACT_MODELS)
+        _check_range("contact.stiffness", c.stiffness, 0.0)
+        _check_range("contact.max_overlap", c.max_overlap, 0.0, 0.5, low_open=True)
+        _check_range("contact.approach_speed", c.approach_speed, 0.0)
+        _check_range("contact.tangential_stiffness", c.tangential_stiffness, 0.0, low_open=True)
+        _check_range("contact.tangential_damping", c.tangential_damping, 0.0)
+        _check_range("contact.substep_fraction", c.substep_fraction, 0.0, 0.5, low_open=True)
+        _check_range("contact.neighbour_skin", c.neighbour_skin, 0.0, 2.0, low_open=True)
+        soft = c.model == "soft"
+        if soft and scene.integrator.method != "respa":
+            raise _fail("integrator.method", scene.integrator.method,
+                        "soft contacts (contact.model = 'soft') need 'respa' (contacts in sub-steps of the contact "
+                        "time, MODEL.md 10); the impulse integrators cannot step them")
+        if soft and c.rule != "split":
+            raise _fail("contact.rule", c.rule, "an impulse rule; with contact.model = 'soft' leave it out")
 
     g = scene.integrator
     _choice("integrator.method", g.method, METHODS)
+    if g.method == "respa" and (scene.contact is None or scene.contact.model != "soft"):
+        raise _fail("integrator.method", g.method,
+                    "'respa' is the sub-stepping integrator of soft contacts: set contact.model = 'soft'")
+    _check_range("integrator.outer_displacement", g.outer_displacement, 0.0, low_open=True)
+    _check_range("integrator.outer_dt", g.outer_dt, 0.0, low_open=True)
     _check_range("integrator.phi", g.phi, 0.0, 1.0)
     _check_range("integrator.dt0", g.dt0, 0.0, low_open=True)
     _check_range("integrator.dt_max", g.dt_max, 0.0, low_open=True)

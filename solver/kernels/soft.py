@@ -1,0 +1,293 @@
+"""Sub-step kernels of the soft contact model [MODEL.md 10].
+
+One call advances the particles by up to ``n`` velocity-Verlet sub-steps of length h
+under the fast forces: soft pair contacts over a Verlet neighbour list, soft wall
+contacts, q E inside its region, and (``rotate``) the Boris rotation about B. It stops
+early, after a completed sub-step, when a particle has moved more than ``rebuild_at``
+since the list was built (the caller rebuilds the list and calls again).
+
+Contact law: ``laws.soft`` (normal spring-dashpot clipped at zero, damping from the
+restitution law at the approach speed, frozen per contact; Cundall-Strack friction).
+Contact histories live in per-contact arrays that the kernel updates in place:
+``active`` (1 while the spheres overlap), ``damping`` (c_n, N s/m), ``xi`` (3, M)
+tangential spring displacement (m), ``sliding`` (1 while sliding). Wall contacts keep
+the same per particle.
+
+Shapes: R, V, F (3, N); per-particle arrays (N,); pair arrays (M,).
+Units: SI. ``stats`` (4,): [contact work (J), largest pair overlap (fraction of the
+smaller radius), largest wall penetration (fraction of the radius), sub-steps done].
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..laws import contact as contact_laws
+from ..laws import lorentz
+from ..laws import soft as laws
+from ..laws import wall as wall_laws
+from .integrate import boris_rotate, drift_mean
+from .jit import jit, law
+
+_restitution = law(contact_laws.restitution)
+_damping_ratio = law(laws.damping_ratio)
+_normal_force = law(laws.normal_force)
+_coulomb = law(laws.coulomb)
+_in_field_region = law(lorentz.in_field_region)
+_penetration = law(wall_laws.penetration)
+
+
+@jit
+def _begin(closing, m_eff, stiffness, e0, e_min, v_star):
+    """c_n of a contact that begins with normal approach speed ``closing``."""
+    e = _restitution(max(closing, 0.0), e0, e_min, v_star)
+    return 2.0 * _damping_ratio(e) * math.sqrt(stiffness * m_eff)
+
+
+@jit
+def _start_weight(overlap, closing, h):
+    """tau - h/2: how much longer than the Verlet kick's h/2 a contact that began within
+    the sub-step has acted (tau = overlap / closing, at most h)."""
+    tau = overlap / closing if closing > 0.0 else h
+    return min(tau, h) - 0.5 * h
+
+
+@jit
+def _tangential_force(k, xi, vtx, vty, vtz, nx, ny, nz, h, normal, k_t, damping_t, sliding, mu_s, mu_d):
+    """Cundall-Strack: turn xi into the tangent plane (keeping its length), add v_t h,
+    trial force -k_t xi - c_t v_t, Coulomb limit (mu_s sticking, mu_d sliding); a sliding
+    contact's xi is cut back to match. Returns the force on i (3 floats)."""
+    x0 = xi[0, k]
+    x1 = xi[1, k]
+    x2 = xi[2, k]
+    old = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    if old > 0.0:
+        xn = x0 * nx + x1 * ny + x2 * nz
+        x0 -= xn * nx
+        x1 -= xn * ny
+        x2 -= xn * nz
+        new = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        if new > 0.0:
+            s = old / new
+            x0 *= s
+            x1 *= s
+            x2 *= s
+    x0 += vtx * h
+    x1 += vty * h
+    x2 += vtz * h
+    fx = -k_t * x0 - damping_t * vtx
+    fy = -k_t * x1 - damping_t * vty
+    fz = -k_t * x2 - damping_t * vtz
+    mu = mu_d if sliding[k] == 1 else mu_s
+    f = math.sqrt(fx * fx + fy * fy + fz * fz)
+    if f > mu * normal:
+        fx, fy, fz, _ = _coulomb(fx, fy, fz, normal, mu_d)
+        sliding[k] = 1
+        x0 = -(fx + damping_t * vtx) / k_t
+        x1 = -(fy + damping_t * vty) / k_t
+        x2 = -(fz + damping_t * vtz) / k_t
+    else:
+        sliding[k] = 0
+    xi[0, k] = x0
+    xi[1, k] = x1
+    xi[2, k] = x2
+    return fx, fy, fz
+
+
+@jit
+def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x, facing,
+                   w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping,
+                   e0, e_min, v_star, mu_s, mu_d, h, Fc, Jc, stats):
+    """Fc = the soft contact forces (3, N) at positions R and velocities V (the end-of-step
+    velocities predicted by the caller, so that the dashpot is not a half step late);
+    updates the histories (xi advanced by h).
+
+    A contact that begins within the sub-step has acted only for tau = delta / c of it
+    (c its closing speed), while the Verlet kicks count its first force for h/2: the
+    difference, F (tau - h/2), is added to ``Jc`` (3, N) as an impulse for the caller to
+    apply. Without it the damping force, which jumps at the first touch, makes the
+    restitution's error first order in h and dependent on the arrival phase.
+    """
+    n = radius.size
+    for i in range(n):
+        Fc[0, i] = 0.0
+        Fc[1, i] = 0.0
+        Fc[2, i] = 0.0
+        Jc[0, i] = 0.0
+        Jc[1, i] = 0.0
+        Jc[2, i] = 0.0
+    for k in range(pi.size):
+        i = pi[k]
+        j = pj[k]
+        dx = R[0, j] - R[0, i]
+        dy = R[1, j] - R[1, i]
+        dz = R[2, j] - R[2, i]
+        d2 = dx * dx + dy * dy + dz * dz
+        reach = radius[i] + radius[j]
+        if d2 >= reach * reach:
+            p_active[k] = 0
+            continue
+        d = math.sqrt(d2)
+        overlap = reach - d
+        nx = dx / d
+        ny = dy / d
+        nz = dz / d
+        rx = V[0, i] - V[0, j]
+        ry = V[1, i] - V[1, j]
+        rz = V[2, i] - V[2, j]
+        closing = rx * nx + ry * ny + rz * nz
+        m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+        begins = p_active[k] == 0
+        if begins:
+            p_active[k] = 1
+            p_damping[k] = _begin(closing, m_eff, k_n, e0, e_min, v_star)
+            p_xi[0, k] = 0.0
+            p_xi[1, k] = 0.0
+            p_xi[2, k] = 0.0
+            p_sliding[k] = 0
+        fn = _normal_force(overlap, closing, k_n, p_damping[k])
+        ft0, ft1, ft2 = _tangential_force(k, p_xi, rx - closing * nx, ry - closing * ny, rz - closing * nz,
+                                          nx, ny, nz, h, fn, k_t, tangential_damping * p_damping[k], p_sliding,
+                                          mu_s, mu_d)
+        fx = -fn * nx + ft0
+        fy = -fn * ny + ft1
+        fz = -fn * nz + ft2
+        Fc[0, i] += fx
+        Fc[1, i] += fy
+        Fc[2, i] += fz
+        Fc[0, j] -= fx
+        Fc[1, j] -= fy
+        Fc[2, j] -= fz
+        if begins:
+            late = _start_weight(overlap, closing, h)
+            Jc[0, i] += late * fx
+            Jc[1, i] += late * fy
+            Jc[2, i] += late * fz
+            Jc[0, j] -= late * fx
+            Jc[1, j] -= late * fy
+            Jc[2, j] -= late * fz
+        stats[1] = max(stats[1], overlap / min(radius[i], radius[j]))
+    if wall_on:
+        nx = -facing
+        for i in range(n):
+            depth = _penetration(R[0, i], radius[i], wall_x, facing)
+            if depth <= 0.0:
+                w_active[i] = 0
+                continue
+            closing = V[0, i] * nx
+            begins = w_active[i] == 0
+            if begins:
+                w_active[i] = 1
+                w_damping[i] = _begin(closing, mass[i], k_n_wall, e0, e_min, v_star)
+                w_xi[0, i] = 0.0
+                w_xi[1, i] = 0.0
+                w_xi[2, i] = 0.0
+                w_sliding[i] = 0
+            fn = _normal_force(depth, closing, k_n_wall, w_damping[i])
+            ft0, ft1, ft2 = _tangential_force(i, w_xi, V[0, i] - closing * nx, V[1, i], V[2, i], nx, 0.0, 0.0, h,
+                                              fn, k_t_wall, tangential_damping * w_damping[i], w_sliding, mu_s,
+                                              mu_d)
+            fx = -fn * nx + ft0
+            Fc[0, i] += fx
+            Fc[1, i] += ft1
+            Fc[2, i] += ft2
+            if begins:
+                late = _start_weight(depth, closing, h)
+                Jc[0, i] += late * fx
+                Jc[1, i] += late * ft1
+                Jc[2, i] += late * ft2
+            stats[2] = max(stats[2], depth / radius[i])
+
+
+@jit
+def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, electric_on, bx, by, bz, rotate,
+             pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x, facing, w_active, w_damping, w_xi,
+             w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping, e0, e_min, v_star, mu_s, mu_d,
+             R_build, rebuild_at, Fc, stats, V_half, R_old, F_old, V_pred, Jc):
+    """Advance (R, V) by up to n sub-steps: kick h/2, (rotate about B by h,) drift, fast
+    forces, kick h/2. ``Fc`` holds the contact forces at the current state on entry and
+    on exit. Returns the number of sub-steps done (< n when the list must be rebuilt)."""
+    count = radius.size
+    limit2 = rebuild_at * rebuild_at
+    for s in range(n):
+        for i in range(count):
+            w = 0.5 * h * inv_mass[i]
+            q = charge[i] * _in_field_region(R[0, i], x_from) if electric_on else 0.0
+            for d in range(3):
+                R_old[d, i] = R[d, i]
+            V[0, i] += w * (Fc[0, i] + q * ex)
+            V[1, i] += w * (Fc[1, i] + q * ey)
+            V[2, i] += w * (Fc[2, i] + q * ez)
+        if rotate:
+            for i in range(count):
+                for d in range(3):
+                    V_half[d, i] = V[d, i]
+            boris_rotate(V, charge, inv_mass, bx, by, bz, h)
+            drift_mean(R_old, V_half, V, h, R)
+        else:
+            for i in range(count):
+                for d in range(3):
+                    R[d, i] += h * V[d, i]
+        # the contact work of the sub-step, trapezoidal in the displacement; the dashpot
+        # sees the end-of-step velocity predicted with the previous force
+        work = 0.0
+        for i in range(count):
+            w = 0.5 * h * inv_mass[i]
+            q = charge[i] * _in_field_region(R_old[0, i], x_from) if electric_on else 0.0
+            F_old[0, i] = Fc[0, i]
+            F_old[1, i] = Fc[1, i]
+            F_old[2, i] = Fc[2, i]
+            V_pred[0, i] = V[0, i] + w * (Fc[0, i] + q * ex)
+            V_pred[1, i] = V[1, i] + w * (Fc[1, i] + q * ey)
+            V_pred[2, i] = V[2, i] + w * (Fc[2, i] + q * ez)
+        contact_forces(R, V_pred, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x,
+                       facing, w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall,
+                       tangential_damping, e0, e_min, v_star, mu_s, mu_d, h, Fc, Jc, stats)
+        moved = 0.0
+        for i in range(count):
+            w = 0.5 * h * inv_mass[i]
+            q = charge[i] * _in_field_region(R[0, i], x_from) if electric_on else 0.0
+            for d in range(3):
+                work += 0.5 * (F_old[d, i] + Fc[d, i]) * (R[d, i] - R_old[d, i])
+            for d in range(3):
+                v_before = V[d, i] + w * Fc[d, i]
+                v_after = v_before + Jc[d, i] * inv_mass[i]
+                work += Jc[d, i] * 0.5 * (v_before + v_after)
+            V[0, i] += w * (Fc[0, i] + q * ex) + Jc[0, i] * inv_mass[i]
+            V[1, i] += w * (Fc[1, i] + q * ey) + Jc[1, i] * inv_mass[i]
+            V[2, i] += w * (Fc[2, i] + q * ez) + Jc[2, i] * inv_mass[i]
+            mx = R[0, i] - R_build[0, i]
+            my = R[1, i] - R_build[1, i]
+            mz = R[2, i] - R_build[2, i]
+            moved = max(moved, mx * mx + my * my + mz * mz)
+        stats[0] += work
+        stats[3] += 1.0
+        if moved > limit2:
+            return s + 1
+    return n
+
+
+@jit
+def contact_energy(R, radius, pi, pj, p_active, p_xi, wall_on, wall_x, facing, w_active, w_xi, k_n, k_t,
+                   k_n_wall, k_t_wall):
+    """Elastic energy (J) stored in the contacts' normal and tangential springs."""
+    total = 0.0
+    for k in range(pi.size):
+        if p_active[k] == 0:
+            continue
+        i = pi[k]
+        j = pj[k]
+        d = math.sqrt((R[0, j] - R[0, i]) ** 2 + (R[1, j] - R[1, i]) ** 2 + (R[2, j] - R[2, i]) ** 2)
+        overlap = radius[i] + radius[j] - d
+        if overlap > 0.0:
+            total += 0.5 * k_n * overlap * overlap
+        total += 0.5 * k_t * (p_xi[0, k] ** 2 + p_xi[1, k] ** 2 + p_xi[2, k] ** 2)
+    if wall_on:
+        for i in range(radius.size):
+            if w_active[i] == 0:
+                continue
+            depth = _penetration(R[0, i], radius[i], wall_x, facing)
+            if depth > 0.0:
+                total += 0.5 * k_n_wall * depth * depth
+            total += 0.5 * k_t_wall * (w_xi[0, i] ** 2 + w_xi[1, i] ** 2 + w_xi[2, i] ** 2)
+    return total
