@@ -151,5 +151,11 @@ def _result(scene, state, initial_count, removed_ids, status, message, wall, *, 
         analysis={}, wall_time_s=wall, snapshots=recorder.snapshots, traces=recorder.traces(),
         dt_series=np.asarray(stats.dt_history), complete=status == "done",
         contact_model=contacts.describe() if contacts is not None else {"model": "none"})
+    from .health import diverged, emit_warnings  # blow-up detection [solver/health.py]
+
+    reason = diverged(result) if result.status == "done" else None
+    if reason:
+        result.status, result.message, result.complete = "failed", reason, False
+    emit_warnings(result)
     result.analysis = analyse(result)
     return result

@@ -5,11 +5,13 @@ from __future__ import annotations
 import math
 import time
 import traceback
+import warnings
 
 import numpy as np
 
 from solver import __version__ as solver_version
 from solver.fom import FOM_KEYS
+from solver.health import SolverWarning
 from solver.provenance import git_commit
 
 from .grid import Point
@@ -37,7 +39,13 @@ def code_version() -> str:
 
 
 def run_point(point: Point, base: dict) -> tuple[dict, np.ndarray | None]:
-    """(row, final positions (n, 3) or None). Never raises for a failing point."""
+    """(row, final positions (n, 3) or None). Never raises for a failing point.
+
+    A failed point (it raised, or the run failed: NaN, diverged, ...) keeps NaN figures of
+    merit: the state it stopped in is no result. Its step statistics, overlaps, drift and
+    t_end are kept; they say how it failed. A timed-out point keeps the figures of the
+    state it reached at t_end.
+    """
     import solver
 
     start = time.perf_counter()
@@ -46,12 +54,15 @@ def run_point(point: Point, base: dict) -> tuple[dict, np.ndarray | None]:
     positions = None
     try:
         scene = point.scene(base)
-        result = solver.run(scene)
+        with warnings.catch_warnings():  # they are the run's own (result.warnings), not the sweep's
+            warnings.simplefilter("ignore", SolverWarning)
+            result = solver.run(scene)
         row["status"] = result.status
         row["message"] = result.message
-        for k in FOM_KEYS:
-            row[f"fom_{k}"] = float(result.fom[k])
-            row[f"dep_{k}"] = float(result.fom_deposited[k])
+        if result.status != "failed":  # a failed run's state is no result: its figures stay NaN
+            for k in FOM_KEYS:
+                row[f"fom_{k}"] = float(result.fom[k])
+                row[f"dep_{k}"] = float(result.fom_deposited[k])
         row["fom_d_tar"] = float(result.fom["d_tar"])
         for k in STEP_KEYS:
             row[f"steps_{k}"] = float(result.steps[k])
