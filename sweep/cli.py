@@ -29,10 +29,20 @@ def _parser() -> argparse.ArgumentParser:
                    help="write and flush results at most this often (default: every row up to 64 "
                         "ranks, every second above)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
-    t = sub.add_parser("table", help="print the results table")
-    t.add_argument("results")
-    t.add_argument("--csv", action="store_true", help="CSV on stdout")
-    t.add_argument("--all", action="store_true", help="every column (default: parameters and main figures)")
+    t = sub.add_parser("table", help="print the results table (one row per grid point, mean ± SE)",
+                       description="The results of a sweep. Default: one row per grid point with the swept "
+                                   "parameters and a few figures of merit as mean ± standard error over the "
+                                   "replicas, with units, fitted to 100 columns.")
+    t.add_argument("results", help="the results file (HDF5) of `sweep run`; readable while the sweep runs")
+    t.add_argument("--columns", default=None, metavar="NAMES",
+                   help="comma-separated figure columns instead of the default ones: dep_fraction, "
+                        "thickness, dep_thickness, removed_fraction, any fom_* or dep_* figure "
+                        "(e.g. fom_mean_x, dep_std_d) or any numeric column of --all")
+    t.add_argument("--replicas", action="store_true",
+                   help="one row per replica (point) instead of per grid point")
+    t.add_argument("--all", action="store_true", help="every stored column, one row per replica (wide)")
+    t.add_argument("--csv", action="store_true",
+                   help="CSV on stdout, of the same view (per grid point: <figure>_mean and <figure>_se)")
     pl = sub.add_parser("plot", help="charts of the figures of merit and deposit pictures (PNG)")
     pl.add_argument("results")
     pl.add_argument("--out", required=True, help="folder for the PNG files")
@@ -90,24 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     return 2
 
 
-MAIN_COLUMNS = ("index", "point_id", "seed", "status", "fom_deposition_fraction", "fom_mean_x", "fom_var_x",
-                "fom_mean_d", "fom_var_d", "fom_removed", "dep_count", "wall_time_s")
-
-
 def _table(args) -> int:
-    import pandas as pd
+    from .table import emit, table
 
-    from .frame import load
-
-    frame = load(args.results)
-    if not args.all and not frame.empty:
-        params = [c for c in frame.columns if c not in MAIN_COLUMNS and (
-            c[:2] in ("E_", "B_") or c.startswith("restitution") or "." in c)]
-        cols = ["index", "point_id", *params, "seed"] + [c for c in MAIN_COLUMNS[3:]]
-        frame = frame[[c for c in cols if c in frame.columns]]
-    if args.csv:
-        frame.to_csv(sys.stdout, index=False)
-    else:
-        with pd.option_context("display.max_rows", None, "display.max_columns", None, "display.width", 200):
-            print(frame.to_string(index=False) if not frame.empty else "(no finished points yet)")
+    columns = [c.strip() for c in args.columns.split(",") if c.strip()] if args.columns else None
+    emit(table(args.results, csv=args.csv, every=args.all, replicas=args.replicas, columns=columns))
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import h5py
@@ -45,6 +46,60 @@ def _column(values: np.ndarray):
     if values.dtype.kind == "O":
         return [v.decode() if isinstance(v, bytes) else v for v in values]
     return values
+
+
+def definition(path: str | Path):
+    """The sweep definition stored in a results file (:class:`sweep.grid.Sweep`), or None.
+
+    The file keeps the sweep's TOML text; its base scene (a preset, or a scene file looked
+    up next to the results file) is resolved again here. None when that fails (a base
+    scene file that is not there any more)."""
+    import tomllib
+
+    from .grid import parse_sweep
+
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            text = f.attrs.get("sweep_toml")
+        if not isinstance(text, str):
+            return None
+        return parse_sweep(tomllib.loads(text), text, base_dir=Path(path).resolve().parent)
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def point_scenes(path: str | Path) -> dict:
+    """{point index: resolved solver Scene} of every planned point ({} if the definition
+    cannot be resolved, see :func:`definition`). Keyed by the point's index in the sweep,
+    not its id: an id is a hash of the resolved scene, which changes when a later solver
+    version adds a scene key."""
+    sw = definition(path)
+    if sw is None:
+        return {}
+    out = {}
+    for p in sw.points:
+        try:
+            out[p.index] = p.scene(sw.base_dict)
+        except ValueError:
+            continue
+    return out
+
+
+def wall_geometry(path: str | Path, frame: pd.DataFrame) -> pd.DataFrame:
+    """Per row of ``frame``: the wall's ``wall_x`` (m) and ``wall_facing`` (-1, +1) and the
+    particle radius ``radius`` (m, the scene's uniform radius), from the resolved points;
+    NaN where the definition cannot be resolved or the scene has no wall."""
+    scenes = point_scenes(path)
+    rows = []
+    for index, seed in zip(frame["index"], frame["seed"], strict=True):
+        scene = scenes.get(int(index))
+        if scene is not None and scene.seed != int(seed):
+            scene = None  # the definition does not match the file
+        wall = getattr(scene, "wall", None)
+        radius = scene.particles.radius if scene is not None else math.nan
+        rows.append((wall.x if wall is not None else math.nan,
+                     float(wall.facing) if wall is not None else math.nan, radius))
+    return pd.DataFrame(rows, columns=["wall_x", "wall_facing", "radius"], index=frame.index)
 
 
 def positions(path: str | Path, point_id: str) -> np.ndarray:

@@ -131,11 +131,16 @@ def test_table_and_csv(two_rank_run):
     proc = subprocess.run([sys.executable, "-m", "sweep", "table", str(tmp / "r.h5"), "--csv"],
                           capture_output=True, text=True, env=ENV, timeout=60)
     assert proc.returncode == 0
+    lines = proc.stdout.strip().splitlines()  # one row per grid point: mean and SE of each figure
+    assert len(lines) == 7 and "fom_deposition_fraction_se" in lines[0] and "E_x" in lines[0]
+    proc = subprocess.run([sys.executable, "-m", "sweep", "table", str(tmp / "r.h5"), "--csv", "--replicas"],
+                          capture_output=True, text=True, env=ENV, timeout=60)
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 13 and "fom_deposition_fraction" in lines[0] and "E_x" in lines[0]
     proc = subprocess.run([sys.executable, "-m", "sweep", "table", str(tmp / "r.h5")],
                           capture_output=True, text=True, env=ENV, timeout=60)
-    assert proc.returncode == 0 and "done" in proc.stdout
+    assert proc.returncode == 0 and "12 done" in proc.stdout and "±" in proc.stdout
+    assert max(len(line) for line in proc.stdout.splitlines()) <= 100
 
 
 def test_plot_writes_charts(two_rank_run, tmp_path):
