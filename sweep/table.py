@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .frame import load, wall_geometry
+from .frame import load, point_scenes, wall_geometry
 from .grid import SweepError
 
 WIDTH = 100
@@ -133,6 +133,10 @@ def mean_se(mean: float, se: float, n: int) -> tuple[str, str]:
         decimals = min(_se_decimals(s), 6)
         return f"{m:.{decimals}f}e{exp:+03d}", f"{se:.1e}"
     decimals = _se_decimals(se)
+    # at most 5 significant digits of the mean; an error below that shows as its own power
+    most = max(0, 4 - int(math.floor(math.log10(abs(mean))))) if mean != 0.0 else decimals
+    if decimals > most:
+        return f"{mean:.{most}f}", f"{se:.0e}"
     return f"{mean:.{decimals}f}", f"{se:.{decimals}f}"
 
 
@@ -155,10 +159,29 @@ def with_derived(frame: pd.DataFrame, path: str | Path) -> pd.DataFrame:
     n = out["fom_count"] + out["fom_removed"]
     out["dep_fraction"] = out["dep_count"] / n
     out["removed_fraction"] = out["fom_removed"] / n
+    _fill_fields(out, path)
     geo = wall_geometry(path, out)
     out["thickness"] = geo["wall_facing"] * (out["fom_mean_x"] - geo["wall_x"])
     out["dep_thickness"] = geo["wall_facing"] * (out["dep_mean_x"] - geo["wall_x"])
     return out
+
+
+def _fill_fields(frame: pd.DataFrame, path: str | Path) -> None:
+    """E or B of points that do not set them (a list of [[points]]): the base scene's."""
+    for axis in ("E", "B"):
+        keys = [f"{axis}_{c}" for c in "xyz"]
+        if not all(k in frame for k in keys):
+            continue
+        unset = ~np.isfinite(frame[keys].to_numpy(float)).all(axis=1)
+        if not unset.any():
+            continue
+        scenes = point_scenes(path)
+        for row in np.nonzero(unset)[0]:
+            scene = scenes.get(int(frame["index"].iloc[row]))
+            if scene is not None:
+                field = scene.field
+                value = (field.E if axis == "E" else field.B) if field is not None else (0.0, 0.0, 0.0)
+                frame.iloc[row, [frame.columns.get_loc(k) for k in keys]] = [float(v) for v in value]
 
 
 def _direction(vectors: np.ndarray) -> np.ndarray | None:
@@ -222,6 +245,8 @@ def parameter_view(frame: pd.DataFrame, params: list[str]) -> tuple[list, list[s
                                                      for v in frame[name]]))
         if header != name:
             notes.append(f"{header}: {name}")
+    if any("-" in texts for _, _, texts in cols):
+        notes.append("-: a value the point does not set (the base scene's)")
     return cols, notes
 
 
