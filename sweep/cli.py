@@ -1,4 +1,4 @@
-"""``python -m sweep {run, table, plot, submit}``.
+"""``python -m sweep {run, table, plot, export, submit}``.
 
 Exit status of ``run``: 0 every point done, 1 some points failed or timed out, 2 refused
 (bad sweep file or arguments, mis-launch, results file locked or of another sweep),
@@ -48,6 +48,20 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, help="folder for the PNG files")
     pl.add_argument("--points", nargs="*", default=None,
                     help="point ids (or indices) whose deposits to draw (default: a few)")
+    ex = sub.add_parser("export", help="particles for ParaView (VTKHDF, or a .pvd/.vtp time series)",
+                        description="Write the final state of a sweep point, or the snapshots and final "
+                                    "state of a solver run file, for ParaView: FILE.vtkhdf (VTKHDF, one "
+                                    "file, ParaView 5.12+), FILE.pvd (a .vtp per time step in FILE_vtp/) or "
+                                    "FILE.vtp (the final state).")
+    ex.add_argument("results", help="a sweep results file (HDF5) or a `solver run --out` file")
+    ex.add_argument("point", nargs="?", default=None,
+                    help="the point id or index (`sweep table --replicas`); only for a sweep file")
+    ex.add_argument("--out", required=True, help="the output file: .vtkhdf, .pvd or .vtp")
+    ex.add_argument("--rerun", action="store_true",
+                    help="compute the sweep point again for velocities, particle ids and snapshots (the "
+                         "results file keeps final positions only)")
+    ex.add_argument("--snapshot-every", type=int, default=0, metavar="STEPS",
+                    help="with --rerun: a snapshot every STEPS accepted steps (default: the final state)")
     su = sub.add_parser("submit", help="render a Slurm batch script for a sweep and sbatch it")
     su.add_argument("sweep", help="the sweep file (TOML)")
     su.add_argument("--out", required=True, help="the results file (HDF5)")
@@ -88,6 +102,15 @@ def main(argv: list[str] | None = None) -> int:
             from .plot import plot_results
 
             for path in plot_results(args.results, args.out, args.points):
+                print(path)
+            return 0
+        if args.command == "export":
+            from .paraview import export
+
+            if args.snapshot_every < 0 or (args.snapshot_every and not args.rerun):
+                raise SweepError(f"--snapshot-every {args.snapshot_every}: allowed: >= 0, with --rerun")
+            for path in export(args.results, args.out, args.point, rerun=args.rerun,
+                               snapshot_every=args.snapshot_every, log=lambda m: print(m, file=sys.stderr)):
                 print(path)
             return 0
         if args.command == "submit":
