@@ -1,7 +1,7 @@
-"""The checks of MODEL.md section 3 ("where the literal rule fails"), run through the
+"""The checks of docs/model.md §3 ("where the literal rule fails"), run through the
 real wall-contact, friction and integrator code.
 
-Expected values are the closed forms of MODEL.md 8.1 and 8.4, derived in the comments.
+Expected values are the closed forms of docs/model.md §8.1 and 8.4, derived in the comments.
 """
 
 import math
@@ -23,7 +23,7 @@ def run(name, **overrides):
 
 
 def test_sliding_converges_to_analytic_stop_with_default_steps():
-    # MODEL 8.1 at E = 1000, v0 = 5: decel = mu_d q E / m = 0.1 * 1000 / 1.0472 = 95.49 m/s^2,
+    # docs/model.md §8.1 at E = 1000, v0 = 5: decel = mu_d q E / m = 0.1 * 1000 / 1.0472 = 95.49 m/s^2,
     # T = 5 / 95.49 = 0.05236 s, s = 25 / (2 * 95.49) = 0.13090 m. Must hold within 0.5 %.
     r = run("sliding")
     a = r.analysis
@@ -83,7 +83,7 @@ def test_coarse_step_warning_knows_the_order_of_the_method(method, phi):
 
 @pytest.mark.parametrize("mu_s, comes_back", [(0.10, True), (0.14, False)])
 def test_spring_pair_static_test_at_a_stop_within_the_step(mu_s, comes_back):
-    # MODEL 8.2 with mu_d = 0.05, k = 500, E = 1000: u_max = -c + sqrt(c^2 + m v0^2/(2k)),
+    # docs/model.md §8.2 with mu_d = 0.05, k = 500, E = 1000: u_max = -c + sqrt(c^2 + m v0^2/(2k)),
     # c = mu_d q E / (2k) = 0.05, m v0^2 / (2k) = 1.0472 * 25 / 1000: u_max = 0.11935 m; the
     # spring pulls each with 2 k u_max = 119.4 N against the static limit mu_s q E: with
     # mu_s = 0.10 (100 N) they come back, with 0.14 (140 N) they stay. The stop falls inside
@@ -164,7 +164,7 @@ def test_kinetic_until_stop_not_sticking_early():
 
 
 def test_spring_pair_static_friction_criterion_both_sides():
-    # MODEL 8.2: they come back only if 2 k u_max > mu_s q E. With k = 500 N/m, v0 = 5:
+    # docs/model.md §8.2: they come back only if 2 k u_max > mu_s q E. With k = 500 N/m, v0 = 5:
     # c = 0.1*1000/1000 = 0.1, u_max = -0.1 + sqrt(0.01 + 1.0472*25/1000) = 0.0902 m,
     # 2 k u_max = 90.2 N < mu_s q E = 200 N: they stay. With mu_s = mu_d = 0.05 (limit 50 N)
     # and c = 0.05: u_max = -0.05 + sqrt(0.0025 + 0.02618) = 0.1194 m, 2 k u_max = 119 N > 50 N.

@@ -1,4 +1,4 @@
-"""Contact detection kernels [MODEL.md 3] against plain NumPy references.
+"""Contact detection kernels [docs/model.md §3] against plain NumPy references.
 
 ``find_pair_candidates`` (a hashed cell list) must return exactly the pairs that a
 brute-force test of all N(N-1)/2 pairs with the same predicate returns:

@@ -1,4 +1,4 @@
-"""Sequential impulses [MODEL.md 3, 4] on cases solved by hand.
+"""Sequential impulses [docs/model.md §3, 4] on cases solved by hand.
 
 Conventions (``solver/kernels/impulses.py``): contact k joins i = ci[k] and j = cj[k]
 (j = -1: the wall), n_k points from i to j (into the wall), the closing speed is
@@ -95,7 +95,7 @@ def test_stack_on_wall_normal_impulses(u0, u1, t_wall, t_pair):
 
 
 def test_stack_single_pass_is_not_enough():
-    # The check can fail: one pass (MODEL.md 3, failure 4) leaves the stack unconverged.
+    # The check can fail: one pass (docs/model.md §3, failure 4) leaves the stack unconverged.
     # Pass 1 with u0 = 0, u1 = 1, targets 0: the wall contact is open (c_w = 0); the pair
     # closes at 1: P_p = m/2 gives v_0 = v_1 = -1/2, so the lower sphere now sinks into
     # the wall, with P_w = 0 != m.
@@ -370,14 +370,14 @@ def head_on(u_i, u_j, m_i, m_j, e0=E0, e_min=E_MIN, v_star=V_STAR):
     (5.0, -3.0, 1.5, 1.5, 0.2),
 ])
 def test_head_on_impact_restitution(u_i, u_j, m_i, m_j, e):
-    """u_j' - u_i' = -e (u_j - u_i) with the restitution law's e [MODEL.md 3].
+    """u_j' - u_i' = -e (u_j - u_i) with the restitution law's e [docs/model.md §3].
 
     The pair touches (gap ~ 0 <= skin) and closes at c = u_i - u_j > 0 with no push:
     an impact, target -bounce = -(e c - 0) = -e c. One normal contact, so the pass
     reaches it exactly: c' = u_i' - u_j' = -e c. With momentum conserved,
       u_i' = (m_i u_i + m_j u_j - m_j e (u_i - u_j)) / (m_i + m_j)
       u_j' = (m_i u_i + m_j u_j + m_i e (u_i - u_j)) / (m_i + m_j)
-    (MODEL.md 3 with no smooth force); P = mu_red (1 + e) c. The common tangential
+    (docs/model.md §3 with no smooth force); P = mu_red (1 + e) c. The common tangential
     velocity is untouched (no slip, no friction impulse).
     """
     n_hat, t_hat, U, pn, pt, target, impact, e_used = head_on(u_i, u_j, m_i, m_j)

@@ -1,4 +1,4 @@
-"""Integrators and the step control against exact numerical behaviour (MODEL.md 4, 5, 8.3-8.5, 9)."""
+"""Integrators and the step control against exact numerical behaviour (docs/model.md §4, 5, 8.3-8.5, 9)."""
 
 import math
 import subprocess

@@ -1,6 +1,6 @@
 """Pointwise laws, per-particle body kernels, figures of merit and closed forms.
 
-Every expected number is derived by hand in the comment next to it (MODEL.md sections
+Every expected number is derived by hand in the comment next to it (docs/model.md sections
 2, 3, 6, 8 and 9); none is computed by the code under test.
 """
 
@@ -76,7 +76,7 @@ def test_pair_potential_hand_values():
 @pytest.mark.parametrize("params", [(A1, B1, A2, B2), (2.0, 3.0, 1.0, 0.5), (0.3, 2.5, 0.7, 1.0)])
 @pytest.mark.parametrize("d", [0.1, 0.37, 0.5, 1.3, 4.0])
 def test_pair_potential_derivative_is_force(params, d):
-    # dU/dd = alpha1 d^-beta1 - alpha2 d^-beta2 (MODEL.md 9)
+    # dU/dd = alpha1 d^-beta1 - alpha2 d^-beta2 (docs/model.md §9)
     h = 1e-5 * d
     dudd = central_difference(lambda x: pair_potential(x, *params), d, h)
     f = pair_force(d, *params)
@@ -222,7 +222,7 @@ def test_restitution_constant_form():
 def test_paper_normal_impulse_matches_model_formula():
     # Hand case, n from i to j: m_i = 1, m_j = 3, u_i = 2, u_j = -1 (closing c = u_i - u_j = 3),
     # Ebar_in = 4 (pushes i towards j), Ebar_jn = -6 (pushes j towards i), delta_t = 0.01, e = 0.5.
-    # MODEL.md 3: u_i' = (m_i u_i + m_j (u_j - e (u_i - u_j)) + (Ebar_in + Ebar_jn) dt) / (m_i + m_j)
+    # docs/model.md §3: u_i' = (m_i u_i + m_j (u_j - e (u_i - u_j)) + (Ebar_in + Ebar_jn) dt) / (m_i + m_j)
     #                  = (2 + 3 (-1 - 1.5) + (-2) 0.01) / 4 = (2 - 7.5 - 0.02) / 4 = -1.38
     #   J_n = m_i (u_i' - u_i) - Ebar_in dt = (-1.38 - 2) - 0.04 = -3.42   (along n, on i)
     # The law's conventions: A = Ebar_in/m_i - Ebar_jn/m_j = 4 + 2 = 6, mu_red = 3/4, P = -J_n = 3.42

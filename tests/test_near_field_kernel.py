@@ -1,4 +1,4 @@
-"""Tests of solver.kernels.near_field (pair law of MODEL.md section 2)."""
+"""Tests of solver.kernels.near_field (pair law of docs/model.md §2)."""
 
 from __future__ import annotations
 

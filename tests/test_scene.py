@@ -43,7 +43,7 @@ def test_preset_loads_and_round_trips(name):
 
 
 def test_reference_preset_values():
-    # MODEL.md 7: 1000 spheres a = 0.05 in R = 1 at (4, 0, 0), v = (50, 0, 0),
+    # docs/model.md §7: 1000 spheres a = 0.05 in R = 1 at (4, 0, 0), v = (50, 0, 0),
     # E from x = 5, wall at 6 facing -x
     s = load_scene("cluster-impact")
     p = s.particles

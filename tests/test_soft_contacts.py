@@ -1,4 +1,4 @@
-"""Soft contacts with sub-stepping (MODEL.md 10) against closed forms.
+"""Soft contacts with sub-stepping (docs/model.md §10) against closed forms.
 
 Every expected value is derived in the comment next to it. Reference spheres: a = 0.05 m,
 rho = 2000 kg/m^3, m = 1.0472 kg; pair m_eff = m/2; the wall's m_eff = m.
@@ -51,13 +51,13 @@ def test_clipped_restitution_against_direct_integration():
 def test_damping_ratio_inverts_the_clipped_law_and_the_clip_matters():
     for e in (0.9, 0.5, 0.4, 0.2, 0.05):
         assert soft.clipped_restitution(soft.damping_ratio(e)) == pytest.approx(e, rel=1e-12)
-    # MODEL.md 10: with the textbook (unclipped) damping every e = 0.2 impact bounced with 0.325
+    # docs/model.md §10: with the textbook (unclipped) damping every e = 0.2 impact bounced with 0.325
     assert soft.clipped_restitution(soft.unclipped_damping_ratio(0.2)) == pytest.approx(0.325, abs=5e-4)
     assert soft.clipped_restitution(soft.unclipped_damping_ratio(0.4)) == pytest.approx(0.47, abs=5e-3)
 
 
 def test_stiffness_from_the_tolerated_overlap():
-    # MODEL.md 10: m_eff = 0.52 kg, v_ref = 50 m/s, delta_max = 1 % of 0.05 m: k ~ 5e9 N/m, t_c ~ 3e-5 s
+    # docs/model.md §10: m_eff = 0.52 kg, v_ref = 50 m/s, delta_max = 1 % of 0.05 m: k ~ 5e9 N/m, t_c ~ 3e-5 s
     k = soft.stiffness_for_overlap(MASS / 2, 50.0, 5e-4)
     assert k == pytest.approx(MASS / 2 * (50.0 / 5e-4) ** 2, rel=1e-15)
     assert 5.0e9 < k < 5.5e9
@@ -122,7 +122,7 @@ def test_wall_impact_rebound_and_largest_overlap():
 
 
 def test_sliding_within_half_a_percent():
-    # MODEL 8.1 at E = 1000, v0 = 5: s = m v0^2 / (2 q E mu_d) = 0.1309 m
+    # docs/model.md §8.1 at E = 1000, v0 = 5: s = m v0^2 / (2 q E mu_d) = 0.1309 m
     r = run("sliding", **{"contact.approach_speed": 5.0})
     assert abs(r.analysis["distance_error"]) < 5e-3
     assert abs(r.analysis["stop_time_error"]) < 5e-3
@@ -155,7 +155,7 @@ def test_tangential_pull_below_and_above_the_static_limit(pull, slides):
 
 
 def test_spring_pair_stops_at_the_closed_form():
-    # MODEL 8.2, preset k = 500, mu_d = 0.1: u_max = -c + sqrt(c^2 + m v0^2/(2k)), c = 0.1
+    # docs/model.md §8.2, preset k = 500, mu_d = 0.1: u_max = -c + sqrt(c^2 + m v0^2/(2k)), c = 0.1
     # -> 0.1 (sqrt(1 + 2.618) - 1) = 0.09021 m; 2 k u_max = 90 N < mu_s q E = 200: they stay.
     r = run("spring-pair", **{"contact.approach_speed": 5.0})
     a = r.analysis

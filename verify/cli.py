@@ -25,7 +25,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
-        prog="python -m verify", description="Verification report of the solver (MODEL.md 3, 4, 8, 9)."
+        prog="python -m verify", description="Verification report of the solver (docs/model.md §3, 4, 8, 9)."
     )
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser(

@@ -2,7 +2,7 @@
 
 A *row* is one checked quantity: ``name``, ``expected``, ``measured``, ``error``,
 ``tolerance``, ``passed``, a ``verdict`` (``passed``, ``failed`` or ``expected
-limitation``), the one-line ``justification`` of the tolerance, the MODEL.md
+limitation``), the one-line ``justification`` of the tolerance, the docs/model.md
 ``section``, and where there is one the ``rebound`` value of the same quantity.
 """
 
@@ -21,9 +21,9 @@ from solver.scene import apply_overrides, read_scene_dict, scene_from_dict
 
 RHO = 2000.0
 RADIUS = 0.05
-#: mass (kg) of the reference sphere: rho 4/3 pi a^3 = 1.0472 kg [MODEL.md 7]
+#: mass (kg) of the reference sphere: rho 4/3 pi a^3 = 1.0472 kg [docs/model.md §7]
 MASS = RHO * 4.0 / 3.0 * math.pi * RADIUS**3
-#: the solver's defaults that the closed forms need [MODEL.md 7]
+#: the solver's defaults that the closed forms need [docs/model.md §7]
 DT_MAX = 2.5e-3
 SKIN = 1.0e-3
 

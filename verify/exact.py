@@ -1,4 +1,4 @@
-"""Closed forms for the verification [MODEL.md 3, 8], reusing ``solver.exact``.
+"""Closed forms for the verification [docs/model.md §3, 8], reusing ``solver.exact``.
 
 The solver's own closed forms (8.1-8.4) are re-exported unchanged; this module adds
 the ones only the verification needs: the oblique stick/slip impact, the linear
@@ -24,7 +24,7 @@ from solver.exact import (  # noqa: F401  (re-exported)
 
 
 def oblique_impact(m_i: float, m_j: float, c: float, w: float, e: float, mu_s: float, mu_d: float) -> dict:
-    """Oblique impact without smooth forces [MODEL.md 3, friction]; m_j = inf for the wall.
+    """Oblique impact without smooth forces [docs/model.md §3, friction]; m_j = inf for the wall.
 
     Closing speed c > 0 along n (i towards j), tangential relative velocity w of i with
     respect to j. Normal impulse on j: P = mu (1 + e) c with mu = m_i m_j/(m_i + m_j)
@@ -53,12 +53,12 @@ def oblique_impact(m_i: float, m_j: float, c: float, w: float, e: float, mu_s: f
 
 
 def euler_gyration_factor(omega_dt: float) -> float:
-    """One forward Euler step multiplies |v_perp| by sqrt(1 + (omega dt)^2) [MODEL.md 8.5]."""
+    """One forward Euler step multiplies |v_perp| by sqrt(1 + (omega dt)^2) [docs/model.md §8.5]."""
     return math.sqrt(1.0 + omega_dt * omega_dt)
 
 
 def spectral_radius(method: str, x: float, problem: str) -> float:
-    """Theoretical amplification (spectral radius of one step) [MODEL.md 4, 5, 8.5].
+    """Theoretical amplification (spectral radius of one step) [docs/model.md §4, 5, 8.5].
 
     ``problem``: ``gyration`` (x = |omega| dt, the rotation v' = omega v x b) or
     ``oscillator`` (x = W dt, u'' = -W^2 u: the spring pair's excursion or a linear wall
@@ -87,14 +87,14 @@ def iteration_limit(phi: float) -> float:
     """Largest stiffness x dt (|omega| dt or W dt) where the Jacobi fixed point contracts.
 
     Gyration: the iteration error is multiplied by phi |omega| dt per sweep; a spring or
-    linear penalty: by (phi W dt)^2. Both contract only for x < 1/phi [MODEL.md 4].
+    linear penalty: by (phi W dt)^2. Both contract only for x < 1/phi [docs/model.md §4].
     """
     return math.inf if phi == 0.0 else 1.0 / phi
 
 
 def chain_impact(n: int, gap: float, speed: float, radius: float, e_law, max_events: int = 100000) -> dict:
     """Event-driven reference: ``n`` equal spheres in a line, ``gap`` (m) apart and from the
-    wall, all moving at ``speed`` towards it [MODEL.md 3, 8.4].
+    wall, all moving at ``speed`` towards it [docs/model.md §3, 8.4].
 
     Binary collisions in time order: the wall reverses the front sphere's speed times
     e(c); two spheres exchange u_j' - u_i' = -e (u_j - u_i). Returns the final

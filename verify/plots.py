@@ -82,7 +82,7 @@ def sliding(case: dict, out: Path) -> dict:
     data = case["data"]
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
     tau = np.linspace(0, 1.25, 200)
-    a.plot(tau, np.where(tau < 1, 2 * tau - tau**2, 1.0), "k-", lw=2, label="exact (MODEL.md 8.1)")
+    a.plot(tau, np.where(tau < 1, 2 * tau - tau**2, 1.0), "k-", lw=2, label="exact (docs/model.md §8.1)")
     labels, default_err, fine_err = [], [], []
     for k, (label, d) in enumerate(data.items()):
         tr = d["trace"]
@@ -189,7 +189,7 @@ def restitution(case: dict, out: Path) -> dict:
     ax.plot([p["dv"] for p in pts], [p["e_rebound"] for p in pts], "x", ms=8, label="REBOUND hard spheres")
     ax.set_xlabel("closing speed dv_n (m/s)")
     ax.set_ylabel("restitution e = -(u_j' - u_i')/(u_j - u_i) (1)")
-    ax.set_title("Velocity-dependent restitution (MODEL.md 3, 8.4)")
+    ax.set_title("Velocity-dependent restitution (docs/model.md §3, 8.4)")
     ax.legend(fontsize=8)
     worst = max(abs(p["e_solver"] - p["e_law"]) for p in pts)
     return {
@@ -276,7 +276,7 @@ def ledger(case: dict, out: Path) -> dict:
     _slope(ax, d0["dts"], d0["drift"][0] * 0.3, 2, "slope 2")
     ax.set_xlabel("fixed step dt (s)")
     ax.set_ylabel("largest energy drift max_t |H(t) - H(0)| (J)")
-    ax.set_title("Energy ledger, 27-sphere contact-free cluster (MODEL.md 9)")
+    ax.set_title("Energy ledger, 27-sphere contact-free cluster (docs/model.md §9)")
     ax.legend(fontsize=8)
     return {
         "file": _save(fig, out, "ledger.png"),
@@ -307,7 +307,7 @@ def cluster_rebound(case: dict, out: Path) -> dict:
 
 
 def convergence(study: dict, out: Path) -> dict:
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained")
     bits = []
     for ax, key, title in zip(
         axes,
@@ -325,10 +325,12 @@ def convergence(study: dict, out: Path) -> dict:
         ax.set_xlabel("fixed step dt (s)")
         ax.set_ylabel("end-time position error vs reference (m)")
         ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=8, title="observed order", title_fontsize=8)
+        # below the axes: inside, it covered the lowest curve (Verlet on the smooth scene)
+        ax.legend(fontsize=8, title="method (observed order)", title_fontsize=8, loc="upper center",
+                  bbox_to_anchor=(0.5, -0.11), ncol=3, frameon=False)
         bits.append(key + ": " + ", ".join(f"{k} {m['order']['fit']:.2f}" for k, m in d["methods"].items()))
     return {
-        "file": _save(fig, out, "convergence.png"),
+        "file": _save(fig, out, "convergence.png", layout=False),
         "title": "Observed order of accuracy",
         "reading": "; ".join(bits) + ".",
     }

@@ -5,7 +5,7 @@ round-off for smooth forces) with the forces written here in NumPy and passed
 through ``sim.additional_forces`` with ``sim.force_is_velocity_dependent = 1`` and
 ``sim.gravity = "none"``; nothing of the solver is used, so agreement is a real check.
 
-* gyration: a = q (E + v x B)/m [MODEL.md 8.3];
+* gyration: a = q (E + v x B)/m [docs/model.md §8.3];
 * sliding: while the particle slides the wall's normal force cancels qE and the
   friction is the known kinetic force -mu_d qE v0_hat (direction of the initial
   velocity; valid until the stop, found as the zero crossing of v . v0_hat) [8.1];
@@ -13,7 +13,7 @@ through ``sim.additional_forces`` with ``sim.force_is_velocity_dependent = 1`` a
   until the relative velocity first vanishes [8.2];
 * a contact-free cluster under the near-field law and the Lorentz force [2];
 * REBOUND's own hard-sphere collision (``collision = "direct"``, ``collision_resolve
-  = "hardsphere"``) with ``coefficient_of_restitution`` set to the law of MODEL.md 3,
+  = "hardsphere"``) with ``coefficient_of_restitution`` set to the law of docs/model.md §3,
   against the solver's head-on case [8.4].
 
 Units are SI; REBOUND's G is irrelevant (no gravity).

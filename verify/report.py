@@ -19,6 +19,7 @@ import html
 import json
 import math
 import platform
+import textwrap
 import time
 import traceback
 import warnings
@@ -200,6 +201,10 @@ def fmt(v) -> str:
     return str(v)
 
 
+#: the printed summary (and the report's summary block) wraps at this width
+SUMMARY_WIDTH = 100
+
+
 def summary_lines(results: dict) -> list[str]:
     s = results["summary"]
     lines = [
@@ -233,7 +238,21 @@ def summary_lines(results: dict) -> list[str]:
     if "work_precision" in st:
         for c in st["work_precision"]["conclusions"]:
             lines.append("  " + c)
-    return lines
+    return wrap_lines(lines)
+
+
+def wrap_lines(lines: list[str], width: int = SUMMARY_WIDTH) -> list[str]:
+    """Long lines wrapped at ``width`` columns, continuations indented under their first
+    word (words and numbers are never split)."""
+    out = []
+    for line in lines:
+        if len(line) <= width:
+            out.append(line)
+            continue
+        indent = line[: len(line) - len(line.lstrip())]
+        out += textwrap.wrap(line, width, initial_indent="", subsequent_indent=indent + "    ",
+                             break_long_words=False, break_on_hyphens=False) or [line]
+    return out
 
 
 def cell(v) -> str:
@@ -277,7 +296,8 @@ def markdown(results: dict) -> str:
     charts_by_case = {c.get("case"): c for c in results["charts"] if c.get("case")}
     for g in results["groups"]:
         rows = [r for r in results["cases"] if r.get("case") == g["name"]]
-        L += [f"## {g['title']} (MODEL.md {g['section']})", ""]
+        where = f" (docs/model.md §{g['section']})" if g["section"] not in ("", "-") else ""
+        L += [f"## {g['title']}{where}", ""]
         L += _case_table_md(rows)
         L.append("")
         for n in g["notes"]:

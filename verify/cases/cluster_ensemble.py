@@ -1,9 +1,9 @@
-"""MODEL.md 7 and 4: the default setting against a reference ensemble on cluster-impact.
+"""docs/model.md §7 and 4: the default setting against a reference ensemble on cluster-impact.
 
 The reference scene is chaotic, so single runs are not compared: ensembles of 8 seeds
-(RSA packings) are, on the figures of merit of MODEL.md 6 (deposition fraction, mean x,
+(RSA packings) are, on the figures of merit of docs/model.md §6 (deposition fraction, mean x,
 var x, mean d, std d; ``verify.studies.work_precision``). The reference is the adaptive
-phi-rule at dt_max/16 with TOL 1e-10 (MODEL.md 4: "a reference run for accuracy studies
+phi-rule at dt_max/16 with TOL 1e-10 (docs/model.md §4: "a reference run for accuracy studies
 shrinks Dt_max (e.g. by 16, confirmed by halving once more) and sets TOL to 1e-10").
 
 Rows, at E = 1000 and 10^4 N/C (N = 100 and 0.2 s in --quick, the full scene in full):
@@ -64,7 +64,7 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
                 1.0,
                 kind="bound",
                 section="4",
-                justification="MODEL.md 4: the reference must be confirmed by halving Dt_max once more",
+                justification="docs/model.md §4: the reference must be confirmed by halving Dt_max once more",
                 notes=f"worst figure: {conf['worst']}",
                 extra={
                     "per_fom": {

@@ -1,7 +1,7 @@
 """A contact-free cluster against REBOUND: trajectory error at the end time against dt.
 
 N = 64 spheres on a jittered 4 x 4 x 4 lattice 0.6 m apart with small random velocities
-(seeded), the near-field law of MODEL.md 2 (alpha1 = 0.5, beta1 = 1, alpha2 = 0.25, beta2
+(seeded), the near-field law of docs/model.md §2 (alpha1 = 0.5, beta1 = 1, alpha2 = 0.25, beta2
 = 2, all pairs) and the Lorentz force q (E + v x B) with uniform E = (5, 2, 0) N/C and B =
 (0, 0, 2) T, over 0.3 s. No pair comes near contact (checked: closest ~6 radii). REBOUND's IAS15 at its
 default epsilon 1e-9 is the reference, confirmed by IAS15 at a fixed step of T/300 (a

@@ -1,10 +1,10 @@
-"""MODEL.md 8.4 and 3: head-on and oblique collisions without smooth forces.
+"""docs/model.md §8.4 and 3: head-on and oblique collisions without smooth forces.
 
 Head-on: u_j' - u_i' = -e (u_j - u_i) with e = max(e0 (1 - dv_n/v_star), e_min) (e0 = 0.5,
 e_min = 0.2, v_star = 10 m/s) or a constant e; momentum unchanged; kinetic energy lost
 (1 - e^2) mu (u_i - u_j)^2/2 with mu = m_i m_j/(m_i + m_j). Units: m/s, kg, J.
 
-Oblique (stick versus slip, MODEL.md 3 friction): closing speed c along the normal and
+Oblique (stick versus slip, docs/model.md §3 friction): closing speed c along the normal and
 tangential relative velocity w. The normal impulse is P = mu (1 + e) c; the impulse that
 stops the slip is J_stick = mu w; by hand, the pair sticks iff J_stick <= mu_s P, i.e.
 w <= mu_s (1 + e) c (0.56 m/s at c = 2 m/s, e = 0.4, mu_s = 0.2), and then leaves with
@@ -15,7 +15,7 @@ so the normal is exactly x when the impact is resolved.
 
 Tolerances: no smooth force acts, so the post-impact velocities are one algebraic
 impulse from the start state: velocities and e to 1e-12 (relative to the closing
-speed), energy to 1e-12 of the initial kinetic energy, momentum to 1e-14 (MODEL.md 3:
+speed), energy to 1e-12 of the initial kinetic energy, momentum to 1e-14 (docs/model.md §3:
 "momentum must be conserved to round-off"). REBOUND's own hard-sphere collision with the
 same restitution law is the third column of the head-on rows.
 """
@@ -33,7 +33,7 @@ from ..common import RADIUS, CaseResult, mass_of, row, run_scene
 E0, EMIN, VSTAR = 0.5, 0.2, 10.0
 MU_S, MU_D = 0.2, 0.1
 WHY_ALG = "no smooth force: one algebraic impulse, exact up to round-off (1e-12)"
-WHY_P = "MODEL.md 3: momentum conserved to round-off by every particle-particle contact"
+WHY_P = "docs/model.md §3: momentum conserved to round-off by every particle-particle contact"
 
 
 def law(dv: float) -> float:
@@ -283,6 +283,6 @@ def _conservation_rows(label: str, d: dict) -> list[dict]:
             1e-12,
             kind="absolute",
             section="9",
-            justification="MODEL.md 9: contact work = kinetic-energy change of the impulses: round-off",
+            justification="docs/model.md §9: contact work = kinetic-energy change of the impulses: round-off",
         ),
     ]

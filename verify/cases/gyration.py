@@ -1,4 +1,4 @@
-"""MODEL.md 8.3: a charge in uniform E and B (3D, E not perpendicular to B).
+"""docs/model.md §8.3: a charge in uniform E and B (3D, E not perpendicular to B).
 
 With b = B/|B|, omega = q|B|/m, v_d = E x B/|B|^2 and u0 the part of v0 - v_d normal to b:
 r(t) = r0 + v_d t + (v0.b t + q (E.b) t^2/(2m)) b + (u0 sin wt + (u0 x b)(1 - cos wt))/omega.

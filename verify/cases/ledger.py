@@ -1,4 +1,4 @@
-"""MODEL.md 9: the energy ledger on a contact-free cluster.
+"""docs/model.md §9: the energy ledger on a contact-free cluster.
 
 27 spheres on a 3 x 3 x 3 lattice 0.6 m apart (no contacts: the closest pair stays far
 from touching), the near-field law (alpha1 = 0.5, beta1 = 1, alpha2 = 0.25, beta2 = 2),

@@ -1,4 +1,4 @@
-"""MODEL.md 8.5: the known numerical behaviour of the integrators, as exact checks.
+"""docs/model.md §8.5: the known numerical behaviour of the integrators, as exact checks.
 
 Pure gyration: one charge (q = 1 C, m = 1.0472 kg) in B = (0, 0, 100) T, E = 0, v0 =
 (5, 0, 0) m/s, so omega = q|B|/m = 95.49 rad/s and |v_perp| = 5 m/s exactly.
@@ -203,7 +203,7 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
             section="4, 8.5",
             justification=(
                 f"the iteration stops at TOL = 1e-3 per step, not at round-off: TOL x "
-                f"{res.steps['accepted']} accepted steps (MODEL.md 4 error floor)"
+                f"{res.steps['accepted']} accepted steps (docs/model.md §4 error floor)"
             ),
         ),
     ]

@@ -1,4 +1,4 @@
-"""MODEL.md 8.1: a particle pressed on the wall by qE slides from v0 and stops by friction.
+"""docs/model.md §8.1: a particle pressed on the wall by qE slides from v0 and stops by friction.
 
 Kinetic friction decelerates it at mu_d q E / m, so it stops after T = m v0/(q E mu_d),
 having slid s = m v0^2/(2 q E mu_d); before the stop s(t) = v0 t - mu_d q E t^2/(2m).
@@ -8,7 +8,7 @@ The scene runs through the real wall-contact and friction code (the ``sliding`` 
 no special friction force). Grid: E = 100, 1000, 10^4 and v0 = 1, 5.
 
 Tolerance 0.5 % on the stop distance, the stop time and max |s(t) - s_exact(t)|/s:
-MODEL.md 3 (failure 1) asks 8.1 within 0.5 % at the default steps. Where Dt_max does
+docs/model.md §3 (failure 1) asks 8.1 within 0.5 % at the default steps. Where Dt_max does
 not resolve the stop (the run's coarse-step warning fires and the default error is above
 0.5 %), the row's verdict is "expected limitation": it shows the default error, that the
 warning fired, and passes within 0.5 % at the dt the warning recommends (dt0 = dt_max =
@@ -25,7 +25,7 @@ from .. import rebound_check as rb
 from ..common import MASS, CaseResult, coarse_warning, row, run_scene, stop_time
 
 TOL = 5e-3
-WHY = "MODEL.md 3 failure 1: 8.1 must hold within 0.5 % with the default steps"
+WHY = "docs/model.md §3 failure 1: 8.1 must hold within 0.5 % with the default steps"
 MU_D = 0.1
 FIELDS = (100.0, 1000.0, 1.0e4)
 SPEEDS = (1.0, 5.0)
@@ -214,7 +214,7 @@ def _rows(d: dict) -> list[dict]:
             kind="bound",
             units="m",
             section="8.1",
-            justification="a resting contact must neither lift off nor sink (MODEL.md 4): 1e-6 m "
+            justification="a resting contact must neither lift off nor sink (docs/model.md §4): 1e-6 m "
             "= 2e-5 radii",
         )
     )

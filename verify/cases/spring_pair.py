@@ -1,4 +1,4 @@
-"""MODEL.md 8.2: two spring-bound particles on the wall slide apart at +-v0.
+"""docs/model.md §8.2: two spring-bound particles on the wall slide apart at +-v0.
 
 Each one's excursion u = (d - L0)/2 obeys m u'' = -2 k u - mu_d q E while they
 separate; with W = sqrt(2k/m) and c = mu_d q E/(2k):
@@ -13,7 +13,7 @@ come back) or mu_s = 0.14 (119 N < 140 N: they stay), i.e. within 20 % either si
 the criterion.
 
 Tolerances: u_max 0.5 % and u(t) (max |u - u_exact| / u_max up to the stop) 0.5 %, the
-accuracy MODEL.md 3 asks of the sliding contact; the stop time 1 %: the stop is a smooth
+accuracy docs/model.md §3 asks of the sliding contact; the stop time 1 %: the stop is a smooth
 zero crossing of the separation speed (the spring pulls it through zero), located by
 linear interpolation between steps, and dT/dv is steep near the stop (u'' != 0).
 REBOUND integrates the same ODE (spring plus kinetic friction while they slide).
@@ -31,8 +31,9 @@ K = 500.0
 E = 1000.0
 V0 = 5.0
 SETTINGS = ((0.1, 0.2), (0.05, 0.10), (0.05, 0.14))
-WHY_U = "MODEL.md 3: the resting/sliding contact must reproduce 8.1/8.2 within 0.5 % at the default steps"
-WHY_T = "the stop is a zero crossing interpolated between steps of a curved u(t): 1 % (MODEL.md 8.2)"
+WHY_U = ("docs/model.md §3: the resting/sliding contact must reproduce 8.1/8.2 within 0.5 % at the default "
+         "steps")
+WHY_T = "the stop is a zero crossing interpolated between steps of a curved u(t): 1 % (docs/model.md §8.2)"
 
 
 def measure(result) -> dict:

@@ -1,7 +1,7 @@
-"""MODEL.md 3, failure 4: three spheres stacked on the wall under E = 10^4 N/C.
+"""docs/model.md §3, failure 4: three spheres stacked on the wall under E = 10^4 N/C.
 
 Each sphere is pushed towards the wall by qE = 10^4 N; the contact impulses must carry
-the load through the stack. Check (MODEL.md's own): the largest pair overlap over the
+the load through the stack. Check (docs/model.md's own): the largest pair overlap over the
 run and at the end, and the wall penetration, stay below 1 % of a radius with the
 default settings; the stack stays at rest (speeds below 1e-3 m/s, i.e. a drift of
 0.2 mm over the 0.2 s run). Units: radii, m/s.
@@ -13,7 +13,7 @@ import numpy as np
 
 from ..common import CaseResult, row, run_scene
 
-WHY = "MODEL.md 3 failure 4: overlaps below 1 % of a radius with the default settings"
+WHY = "docs/model.md §3 failure 4: overlaps below 1 % of a radius with the default settings"
 
 
 def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:

@@ -1,11 +1,11 @@
-"""MODEL.md 3, failure 2: a particle hits the wall at c = 50 m/s.
+"""docs/model.md §3, failure 2: a particle hits the wall at c = 50 m/s.
 
 Since 50 m/s > v_star (1 - e_min/e0) = 6 m/s, e = e_min = 0.2: it must leave at
 e c = 10 m/s (within 1 %) and penetrate at most 5 % of a radius with the default
 settings; at every fixed Dt up to Dt_max = 2.5e-3 s and every arrival phase (the
 fraction of a step at which it reaches the wall) it must not tunnel, not turn back
 farther from the wall than c Dt + skin (no bounce at a distance), rebound at e c within
-1 % and the fixed-point iteration must converge. Tolerances are MODEL.md's own.
+1 % and the fixed-point iteration must converge. Tolerances are docs/model.md's own.
 Units: m/s; penetration and turning distance in radii (a = 0.05 m).
 
 The chart plots the worst penetration and turning distance over the phases against Dt,
@@ -24,7 +24,7 @@ E_MIN = 0.2
 DTS_QUICK = (2.5e-4, 1e-3, 2.5e-3)
 DTS_FULL = (1e-4, 2.5e-4, 5e-4, 1e-3, 1.5e-3, 2.5e-3)
 PHASES = (0.0, 0.17, 0.5, 0.83)
-WHY = "MODEL.md 3 failure 2"
+WHY = "docs/model.md §3 failure 2"
 
 
 def measure(result) -> dict:

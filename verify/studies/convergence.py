@@ -1,4 +1,4 @@
-"""Observed order of accuracy against a fixed step, for every integrator [MODEL.md 4, 5].
+"""Observed order of accuracy against a fixed step, for every integrator [docs/model.md §4, 5].
 
 Two scenes, each at fixed steps iterated to round-off (tol 1e-14):
 

@@ -1,4 +1,4 @@
-"""Largest stable step against stiffness, for every integrator [MODEL.md 4, 5, 8.5].
+"""Largest stable step against stiffness, for every integrator [docs/model.md §4, 5, 8.5].
 
 Three linear problems, each with a stiffness x = (rate) * dt:
 

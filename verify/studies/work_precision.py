@@ -1,16 +1,16 @@
-"""Speed against accuracy: work-precision diagrams [MODEL.md 4, 5, 7].
+"""Speed against accuracy: work-precision diagrams [docs/model.md §4, 5, 7].
 
 Error against wall-clock time (the solver's own step-loop time, ``RunResult.wall_time_s``,
 the best of ``repeats`` runs), one curve per integrator/setting:
 
 (a) gyration (the 3D ``gyration`` preset; one turn in --quick, 0.2 s = 3 turns in full):
-    relative position error against the closed form of MODEL.md 8.3;
-(b) the spring pair (the ``spring-pair`` preset, MODEL.md 8.2): the largest of the
+    relative position error against the closed form of docs/model.md §8.3;
+(b) the spring pair (the ``spring-pair`` preset, docs/model.md §8.2): the largest of the
     relative u_max error, the relative stop-time error and max |u - u_exact|/u_max;
-(c) cluster-impact (MODEL.md 7; N = 100, 0.2 s in --quick, the full scene in full) at
+(c) cluster-impact (docs/model.md §7; N = 100, 0.2 s in --quick, the full scene in full) at
     E = 1000 and 10^4 N/C: chaotic, so ensembles of seeds (8 in --quick, 8 in full)
     are compared with a reference ensemble (adaptive phi, dt_max/16, tol 1e-10, the same
-    seeds) on the figures of merit of MODEL.md 6. A setting is accurate when every mean
+    seeds) on the figures of merit of docs/model.md §6. A setting is accurate when every mean
     figure lies within two combined standard errors (sqrt(se_a^2 + se_ref^2)) of the
     reference's, or within an absolute floor for figures near zero (deposition fraction:
     one particle, 1/N; lengths: 0.02 a = 1 mm; var_x: (0.1 a)^2). Its score is
