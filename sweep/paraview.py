@@ -19,10 +19,10 @@ format from the file name: ``.vtkhdf`` (or ``.hdf``) VTKHDF, needs ParaView 5.12
 for particles (PolyData); ``.pvd`` a time series of ``.vtp`` files in a folder beside it,
 and ``.vtp`` one state (the last), both readable by any ParaView.
 
-In ParaView: File > Open the file, Apply; Representation "Point Gaussian" with "Scale by
-array" ``radius`` (Gaussian radius 1, "Use Scale Function" off) draws the spheres at their
-size; colour by ``deposited``, ``wall_distance`` or ``velocity``; the time controls step
-through the snapshots.
+In ParaView: File > Open the file, Apply; the representation "Point Gaussian" (shader
+preset "Sphere", "Scale By Array" ``radius``, "Use Scale Function" off) draws the spheres
+at their size; colour by ``deposited``, ``wall_distance`` or ``velocity``; the time controls
+step through the snapshots.
 
 The writers (:func:`write_vtkhdf`, :func:`write_pvd`, :func:`write_vtp`) use nothing of the
 project, so the solver could take them over for a ``solver run --vtk FILE`` option.
