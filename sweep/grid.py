@@ -22,7 +22,7 @@ A sweep file (TOML)::
     "contact.friction_dynamic" = [0.1]   # any other scene key by its dotted path
 
 or, instead of ``[grid]``, an explicit list of points: ``[[points]]`` tables with the
-same keys. The ``restitution`` axis sets the whole restitution law (MODEL.md 3): a plain
+same keys. The ``restitution`` axis sets the whole restitution law (docs/model.md §3): a plain
 number e is a constant coefficient (``contact.law = "constant"``), a table sets e0, e_min
 and v_star of the velocity-dependent law (sweeping e0 alone changes nothing above 6 m/s).
 

@@ -22,7 +22,7 @@ Layout::
 
 Rows are appended by one rank and the file is flushed after each append, so a sweep killed
 at any moment (kill -9, node failure, time limit) leaves a readable file holding every
-finished point (NOTES.md: 0 of 180 files killed this way were unreadable).
+finished point (measured: 0 of 180 files killed this way were unreadable).
 """
 
 from __future__ import annotations
