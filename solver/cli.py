@@ -31,7 +31,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--setting", action="append", default=[], metavar="NAME",
                    help="apply a named setting before the --set overrides, e.g. --setting paper-literal "
                         "(settings: solver/presets/settings)")
-    r.add_argument("--out", help="write the run to this HDF5 file")
+    r.add_argument("--out", help="write the run to this HDF5 file (a new file; see --force)")
+    r.add_argument("--force", action="store_true",
+                   help="replace an existing --out file (never a sweep's results file, a locked file or the "
+                        "scene file itself)")
     r.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenes", help="list the built-in presets")
@@ -46,24 +49,71 @@ def _toml(value) -> str:
     return _toml_value(value)
 
 
+def _load(source: str, overrides: list[str]):
+    """The scene of ``solver run``, with one-line errors that name the file (or preset)."""
+    from .scene import SceneError, apply_overrides, read_scene_dict, scene_from_dict
+
+    path = Path(source)
+    try:
+        data = read_scene_dict(source)
+    except IsADirectoryError:
+        raise SceneError(f"scene '{source}' is a directory; allowed: a scene file (TOML) or a preset name "
+                         f"(see 'python -m solver scenes')") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"scene file '{source}': not UTF-8 text (invalid byte at offset {exc.start}); "
+                         f"allowed: a TOML scene file") from None
+    except OSError as exc:
+        raise SceneError(f"scene file '{source}': cannot read it ({exc.strerror or exc})") from None
+    where = f"scene file '{source}'" if path.exists() else f"scene '{source}'"
+    if overrides:
+        where += " with --set"
+    try:
+        scene = scene_from_dict(apply_overrides(data, overrides) if overrides else data)
+    except SceneError as exc:
+        message = str(exc)
+        raise SceneError(message if message.startswith(("scene file", "--set")) else f"{where}: {message}"
+                         ) from None
+    return scene
+
+
 def _cmd_run(args) -> int:
+    import warnings
+
     from . import io
+    from .health import SolverWarning, memory_problem
     from .run import run
-    from .scene import load_scene, load_setting
+    from .scene import SceneError, load_setting, particle_count
 
     overrides: dict = {}
     for name in args.setting:
         overrides.update(load_setting(name))
-    scene = load_scene(args.scene, [*(f"{k}={_toml(v)}" for k, v in overrides.items()), *args.overrides])
+    scene = _load(args.scene, [*(f"{k}={_toml(v)}" for k, v in overrides.items()), *args.overrides])
+    problem = memory_problem(particle_count(scene))
+    if problem:
+        raise SceneError(problem)
+    inputs = (args.scene,) if Path(args.scene).exists() else ()
+    if args.out:  # refuse a bad target before computing anything
+        problem = io.output_problem(args.out, force=args.force, inputs=inputs)
+        if problem:
+            raise SceneError(problem)
+    with warnings.catch_warnings():  # printed below as 'warning:' lines, once
+        warnings.simplefilter("ignore", SolverWarning)
+        result = run(scene, progress=not args.quiet and not args.json)
     if args.out:
-        out_dir = Path(args.out).resolve().parent
-        if not out_dir.is_dir():
-            raise FileNotFoundError(f"--out '{args.out}': folder {out_dir} does not exist")
-        if not os.access(out_dir, os.W_OK):
-            raise PermissionError(f"--out '{args.out}': folder {out_dir} is not writable")
-    result = run(scene, progress=not args.quiet and not args.json)
-    if args.out:
-        io.write_result(result, args.out)
+        # the target may have changed while the run computed (a sweep started on it):
+        # never replace a protected file; keep the run under a name of its own instead
+        problem = io.output_problem(args.out, force=True, inputs=inputs)
+        target = args.out if problem is None else f"{args.out}.{os.getpid()}.h5"
+        try:
+            io.write_result(result, target)
+        except OSError as exc:
+            print(f"error: could not write the run to '{target}': {' '.join(str(exc).split())}",
+                  file=sys.stderr)
+            return 1
+        if problem:
+            print(f"error: {problem} (it changed while the run computed); the run was written to {target}",
+                  file=sys.stderr)
+            return 2
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -120,7 +170,10 @@ def _cmd_show(args) -> int:
     path = Path(args.path)
     if not path.exists():
         raise FileNotFoundError(f"result file '{path}': no such file")
-    data = read_result(path)
+    try:
+        data = read_result(path)
+    except (ValueError, KeyError) as exc:
+        raise ValueError(f"result file {exc}" if str(exc).startswith("'") else str(exc)) from None
     prov = data["provenance"]
     print(f"{path}: scene '{data['scene'].name}', status {data['status']}"
           f"{'' if data['complete'] else ' (incomplete)'}, t = {data['t']:.6g} s")

@@ -17,6 +17,7 @@ Layout::
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import h5py
@@ -26,11 +27,91 @@ from .provenance import provenance
 from .run import RunResult
 from .scene import scene_from_toml
 
+RUN_FORMAT = "solver-run-1"
+SWEEP_FORMAT = "sweep-1"
+
+
+def file_kind(path: str | Path) -> str:
+    """What an existing file is: ``"run"`` (a solver run file), ``"sweep"`` (a sweep's
+    results file), ``"in use"`` (HDF5 held open for writing by another process),
+    ``"hdf5"`` (another or a damaged HDF5 file), ``"directory"``, ``"missing"``, ``"other"``."""
+    path = Path(path)
+    if path.is_dir():
+        return "directory"
+    if not path.exists():
+        return "missing"
+    try:
+        if not h5py.is_hdf5(path):
+            return "other"
+    except OSError:
+        return "other"
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+    except BlockingIOError:
+        return "in use"
+    except OSError as exc:
+        return "in use" if "unable to lock file" in str(exc) else "hdf5"
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode(errors="replace")
+    return {RUN_FORMAT: "run", SWEEP_FORMAT: "sweep"}.get(fmt, "hdf5")
+
+
+_KIND_TEXT = {"run": "a solver run file", "hdf5": "an HDF5 file", "other": "a file"}
+
+
+def output_problem(path: str | Path, force: bool = False, inputs: tuple = ()) -> str | None:
+    """Why ``path`` must not be written as a run file (one line), or None.
+
+    Refused always: a directory, a missing or unwritable folder, one of the ``inputs``
+    (the scene file itself), a sweep's results file, a file locked by a sweep (its
+    ``.lock``) or held open for writing; refused unless ``force``: any other existing file.
+    """
+    path = Path(path)
+    shown = f"--out '{path}'"
+    if path.is_dir():
+        return f"{shown} is a directory; allowed: a file name"
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        return f"{shown}: folder {folder} does not exist"
+    if not os.access(folder, os.W_OK):
+        return f"{shown}: folder {folder} is not writable"
+    for source in inputs:
+        try:
+            if path.exists() and Path(source).exists() and path.samefile(source):
+                return f"{shown} is the scene file itself; allowed: another file name"
+        except OSError:
+            continue
+    lock = Path(str(path) + ".lock")
+    if lock.exists():
+        return (f"{shown} is locked by a sweep ({lock} exists); it is never replaced; allowed: another "
+                f"file name")
+    kind = file_kind(path)
+    if kind == "missing":
+        return None
+    if kind == "sweep":
+        return f"{shown} is a sweep's results file; it is never replaced; allowed: another file name"
+    if kind == "in use":
+        return f"{shown} is open for writing by another process; allowed: another file name"
+    if not force:
+        return (f"{shown} exists ({_KIND_TEXT.get(kind, 'a file')}); allowed: a new file name, or --force to "
+                f"replace it")
+    return None
+
 
 def write_result(result: RunResult, path: str | Path) -> Path:
     """Write a run to ``path`` (written to a temporary name, then renamed)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".part")
+    tmp = path.with_name(f"{path.name}.part-{os.getpid()}")
+    try:
+        _write(result, tmp)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _write(result: RunResult, tmp: Path) -> None:
     prov = provenance()
     prov["seed"] = str(result.scene.seed)
     with h5py.File(tmp, "w") as f:
@@ -63,15 +144,40 @@ def write_result(result: RunResult, path: str | Path) -> Path:
             g["ids"] = ids
             g["positions"] = pos
             g["velocities"] = vel
-    tmp.replace(path)
-    return path
 
 
 def read_result(path: str | Path) -> dict:
-    """Read a run file back: scene (a :class:`Scene`), summary, arrays, provenance."""
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != "solver-run-1":
-            raise ValueError(f"'{path}' is not a solver run file (no format 'solver-run-1')")
+    """Read a run file back: scene (a :class:`Scene`), summary, arrays, provenance.
+
+    Anything that is not a complete run file (a directory, text, a foreign, truncated or
+    damaged HDF5 file) raises ``ValueError`` with one line naming the file."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"'{path}' is a directory, not a solver run file")
+    if not path.exists():
+        raise ValueError(f"'{path}': no such file")
+    try:
+        return _read(path)
+    except ValueError:
+        raise
+    except (OSError, KeyError, TypeError, json.JSONDecodeError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise ValueError(f"'{path}' is not a readable solver run file ({type(exc).__name__}: "
+                         f"{why[:200]})") from None
+
+
+def _read(path: Path) -> dict:
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        kind = "held open for writing by another process" if "unable to lock file" in str(exc) else (
+            "an HDF5 file that cannot be opened (truncated or damaged)" if h5py.is_hdf5(path) else "not HDF5")
+        raise ValueError(f"'{path}' is not a solver run file ({kind})") from None
+    with f:
+        if f.attrs.get("format") != RUN_FORMAT:
+            fmt = f.attrs.get("format")
+            what = "a sweep's results file" if fmt == SWEEP_FORMAT else "no format 'solver-run-1'"
+            raise ValueError(f"'{path}' is not a solver run file ({what})")
         out = {
             "scene": scene_from_toml(f.attrs["scene_toml"]),
             "scene_toml": f.attrs["scene_toml"],

@@ -204,7 +204,7 @@ class Recorder:
 
 @dataclass
 class FrictionStops:
-    """Friction stops of the run: (slide duration in s, steps it took)."""
+    """Friction stops of the run: (slide duration in s, steps it took, distance in radii)."""
 
     stops: list = field(default_factory=list)
 

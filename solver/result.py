@@ -99,14 +99,16 @@ def coarse_step_warnings(scene: Scene, state: State, stops: list, order: int, ad
     paper's impulse entry, whose error is 1/N: a stop in N steps of constant
     deceleration slides s/N too far). The warning fires where that exceeds what a
     second-order method makes with ``resolution_steps`` steps (100 / resolution_steps^2 %)
-    and recommends the step that reaches it. A gyration turn resolved by fewer than
+    and recommends the step that reaches it; slides shorter than ``slide_min`` radii are
+    not judged. A gyration turn resolved by fewer than
     ``resolution_steps`` steps warns too.
     """
     g = scene.integrator
     out = []
     if stops:
         needed = math.ceil(g.resolution_steps ** (2.0 / order) - 1e-9)
-        short = [s for s in stops if s[1] < needed]
+        # slides shorter than slide_min radii (the jitter of a deposit) do not shape it
+        short = [s for s in stops if s[1] < needed and s[2] >= g.slide_min]
         if short:
             worst = min(short, key=lambda s: s[1])
             dt_rec = worst[0] / needed

@@ -93,7 +93,8 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
                 impulses = contacts.resolve(state, F * state.inv_mass, dt, state.t, integrator.contact_phi)
             # 2. the attempt, 3. accept or reject
             attempt = integrator.attempt(state, F, impulses, dt, where)
-            if not control.verdict(dt, attempt.K, attempt.err_1, attempt.err, attempt.converged, where):
+            limit = control.physical_limit(impulses.closing_rate, impulses.slide_time)
+            if not control.verdict(dt, attempt.K, attempt.err_1, attempt.err, attempt.converged, where, limit):
                 continue
             _check_finite(attempt, where, scene.integrator.method)
             # 4. commit
@@ -140,6 +141,8 @@ def _result(scene, state, initial_count, removed_ids, status, message, wall, *, 
             contacts, forces, integrator, control) -> RunResult:
     fom, fom_dep = res.populations(scene, state, initial_count, len(removed_ids))
     steps = stats.summary(integrator.iterations, forces.evaluations, control.rejected)
+    steps["limit_retries"] = control.limited
+    steps["limited_steps"] = control.limited_steps
     result = RunResult(
         scene=scene, status=status, message=message, t=state.t, positions=state.R.T.copy(),
         velocities=state.V.T.copy(), radii=state.radius.copy(), masses=state.mass.copy(), ids=state.ids.copy(),

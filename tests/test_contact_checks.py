@@ -46,16 +46,51 @@ def test_sliding_other_fields_and_speeds(E, v0):
 
 
 def test_coarse_step_warning_fires_and_recommended_dt_passes():
-    # At E = 10^4 the stop takes m v0 / (q E mu_d) = 5.2 ms, two or three steps:
-    # the run must say so, and the Dt it recommends must bring the slide within 0.5 %.
-    r = run("sliding", **{"field.E": [1e4, 0, 0], "duration": 0.02})
+    # At E = 10^4 the stop takes m v0 / (q E mu_d) = 5.2 ms, two or three steps of dt_max:
+    # without the step limits the run must say so, and the dt it recommends must bring the
+    # slide within 0.5 %.
+    free = solver.load_setting("no-step-limits")
+    r = run("sliding", **{**free, "field.E": [1e4, 0, 0], "duration": 0.02})
     assert r.warnings and "coarse step" in r.warnings[0]
     recommended = float(r.warnings[0].rsplit("<=", 1)[1].split()[0])
     assert recommended == pytest.approx(exact_sliding(5.0, MASS, 1e4, 0.1)["stop_time"] / 20, rel=0.2)
-    fine = run("sliding", **{"field.E": [1e4, 0, 0], "duration": 0.02,
+    fine = run("sliding", **{**free, "field.E": [1e4, 0, 0], "duration": 0.02,
                              "integrator.dt_max": recommended, "integrator.dt0": recommended})
     assert abs(fine.analysis["distance_error"]) < 5e-3, fine.analysis
     assert not fine.warnings
+
+
+def test_step_limits_resolve_the_stop_by_themselves():
+    # MODEL.md 10: the coarse-step warning turned into a limit. With the default settings
+    # the same slide takes the 20 steps the warning asked for, and is right; the limits act
+    # only while it slides (afterwards the step grows back to dt_max).
+    r = run("sliding", **{"field.E": [1e4, 0, 0], "duration": 0.05})
+    assert not r.warnings
+    assert abs(r.analysis["distance_error"]) < 5e-3, r.analysis
+    T = exact_sliding(5.0, MASS, 1e4, 0.1)["stop_time"]
+    assert 20 <= r.steps["accepted"] - (0.05 - T) / 2.5e-3 < 60
+    assert r.steps["dt_max"] == pytest.approx(2.5e-3)
+    assert r.steps["limit_retries"] + r.steps["limited_steps"] > 0
+
+
+def test_step_limits_bound_the_closing_displacement_at_an_impact():
+    # 50 m/s into the wall: with the limits no step moves the particle by more than 0.1 a
+    # relative to the wall while it closes (0.1 * 0.05 / 50 = 1e-4 s); without them the
+    # controller alone takes steps of 2.5e-3 s.
+    # (far from the wall no contact is a candidate and the step is the controller's)
+    r = run("wall-impact")
+    t = r.traces[0][:, 0]
+    x = r.traces[0][:, 1]
+    v = r.traces[0][:, 4]
+    gap_end = 6.0 - x[1:] - 0.05
+    near = (v[:-1] > 0) & (gap_end < 0.1 * 0.05)
+    assert near.sum() >= 2
+    assert np.all(np.diff(x)[near] <= 0.1 * 0.05 * (1 + 1e-9))
+    assert r.analysis["rebound_speed"] == pytest.approx(10.0, rel=1e-2)
+    free = run("wall-impact", **solver.load_setting("no-step-limits"))
+    xf, vf = free.traces[0][:, 1], free.traces[0][:, 4]
+    near_free = (vf[:-1] > 0) & (6.0 - xf[1:] - 0.05 < 0.1 * 0.05)
+    assert np.diff(xf)[near_free].max() > 0.1 * 0.05
 
 
 def _stated_error(warning: str) -> float:

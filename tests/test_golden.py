@@ -24,16 +24,22 @@ BEFORE = record.load(record.BEFORE)
 
 _STOP = ("a kinetic slide that reverses within a step is located there and the static test applied "
          "from the stop on (issue 8)")
+_LIMITS = ("the impulse model's physical step limits, on by default (closing displacement per step, friction "
+           "stops resolved by enough steps; issue 9)")
 #: row -> the fix that changed it on purpose since golden-before.npz
 INTENDED_CHANGES: dict[str, str] = {
     "gyration-boris": "Boris: one rotation per step between two half kicks, the standard pusher (issue 8)",
-    "spring-pair": _STOP,
+    "spring-pair": f"{_STOP}; {_LIMITS}",
     "spring-pair-verlet": _STOP,
     "sliding-euler": _STOP,
-    "cluster200-E0": _STOP,
-    "cluster200-E1000": _STOP,
-    "cluster200-E1e4": _STOP,
-    "cluster200-single-pass": _STOP,
+    "cluster200-E0": f"{_STOP}; {_LIMITS}",
+    "cluster200-E1000": f"{_STOP}; {_LIMITS}",
+    "cluster200-E1e4": f"{_STOP}; {_LIMITS}",
+    "cluster200-E1e4-B100": _LIMITS,
+    "cluster200-single-pass": f"{_STOP}; {_LIMITS}",
+    "head-on": _LIMITS,
+    "sliding": _LIMITS,
+    "wall-impact": _LIMITS,
     "cluster200-paper-literal": ("the cell list is sized for the detection kernel's margin 2 A_max dt^2 (a pair two "
                                  "cells apart could be missed; found by the brute-force check): candidates come "
                                  "in another order, and the paper's one-pass sum changes in the last bits"),

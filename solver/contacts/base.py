@@ -21,6 +21,7 @@ place of the impulses, not a branch inside these.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -36,8 +37,9 @@ class ContactImpulses:
     ``J_imp``, ``J_load``: impulses per particle (3, N) in N s. ``ci``/``cj`` the
     contacts (j = -1 the wall), ``count`` their number, ``impacts`` those that rebound,
     ``passes``/``capped`` the solver's passes and unconverged solves, ``stops`` the
-    friction stops of the step as (slide duration in s, steps), ``memory`` the state
-    the model keeps if the attempt is accepted (model-specific).
+    friction stops of the step as (slide duration in s, steps, distance in radii), ``memory`` the state
+    the model keeps if the attempt is accepted (model-specific); ``closing_rate`` and
+    ``slide_time`` feed the step limits (``integrators/control.py``).
     """
 
     J_imp: np.ndarray
@@ -51,6 +53,10 @@ class ContactImpulses:
     ci: np.ndarray | None = None
     cj: np.ndarray | None = None
     memory: object | None = None
+    #: the largest closing speed over radius of the step's contacts (1/s) and the shortest
+    #: predicted stop time of its long slides (s): what the physical step limits need
+    closing_rate: float = 0.0
+    slide_time: float = math.inf
 
     @classmethod
     def none(cls, count: int) -> ContactImpulses:

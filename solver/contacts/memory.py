@@ -18,7 +18,7 @@ from ..state import State
 class ContactMemory:
     """Per remembered contact (sorted by key): the frozen approach speed (m/s, 0 if
     none), the friction state (1 sliding, 0 stuck, -1 unloaded), when its slide began
-    (s) and how many steps it has lasted, and its load impulses (N s) with the step
+    (s), how many steps it has lasted and how far it has slipped (m), and its load impulses (N s) with the step
     they were computed for (``dt``), for warm starts."""
 
     keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
@@ -26,6 +26,7 @@ class ContactMemory:
     sliding: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     slide_start: np.ndarray = field(default_factory=lambda: np.zeros(0))
     slide_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    slide_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pn_load: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pt_load: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
     dt: float = 1.0

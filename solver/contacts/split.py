@@ -73,6 +73,7 @@ class ContactSet:
     U_end: np.ndarray
     passes: int
     capped: int
+    mu_red: np.ndarray
 
 
 class SplitImpulses:
@@ -229,7 +230,7 @@ class SplitImpulses:
         return ContactSet(ci=ci, cj=cj, keys=keys, recall=recall, nrm=nrm, gap=gap, closing=closing,
                           approach=approach, target=target, impact=impact, mu=mu, start_state=start_state,
                           pn_imp=pn_imp, pt_imp=pt_imp, pn_load=pn_load, pt_load=pt_load, U=U, U0=U0,
-                          U_end=U_end, passes=used1 + used2, capped=int(not ok1) + int(not ok2))
+                          U_end=U_end, passes=used1 + used2, capped=int(not ok1) + int(not ok2), mu_red=mu_red)
 
     def _finish(self, state: State, dt: float, t: float, solved: ContactSet, located: np.ndarray,
                 out: ContactImpulses) -> None:
@@ -244,18 +245,28 @@ class SplitImpulses:
         out.impacts = int(np.count_nonzero(solved.impact & (solved.target < 0.0)))  # those that rebound
         prev_start = solved.recall.get(self.memory.slide_start, t)
         prev_steps = solved.recall.get(self.memory.slide_steps, 0).astype(np.int64)
+        prev_distance = solved.recall.get(self.memory.slide_distance, 0.0)
         new_state = np.empty(m, np.int8)
         approach = np.empty(m)
         slide_start = np.empty(m)
         slide_steps = np.empty(m, np.int64)
+        slide_distance = np.empty(m)
         stopped = np.empty(m, np.bool_)
-        kf.friction_update(ci, cj, solved.nrm, state.V, solved.U_end, solved.pn_imp + solved.pn_load,
+        kf.friction_update(ci, cj, solved.nrm, state.V, solved.U, solved.U_end, solved.pn_imp + solved.pn_load,
                            solved.pt_imp + solved.pt_load, solved.mu, solved.start_state, located, solved.gap,
-                           solved.closing, solved.approach, solved.impact, state.radius, self.law.skin, t,
-                           prev_start, prev_steps, new_state, approach, slide_start, slide_steps, stopped)
-        out.stops = [(float(t + dt - prev_start[k]), int(prev_steps[k]) + 1) for k in np.nonzero(stopped)[0]]
+                           solved.closing, solved.approach, solved.impact, state.radius, self.law.skin, t, dt,
+                           prev_start, prev_steps, prev_distance, new_state, approach, slide_start, slide_steps,
+                           slide_distance, stopped)
+        a = np.where(cj >= 0, np.minimum(state.radius[ci], state.radius[np.maximum(cj, 0)]), state.radius[ci])
+        out.stops = [(float(t + dt - prev_start[k]), int(prev_steps[k]) + 1, float(slide_distance[k] / a[k]))
+                     for k in np.nonzero(stopped)[0]]
+        out.closing_rate, out.slide_time = kf.step_limit_measures(
+            ci, cj, solved.nrm, state.V, solved.closing, solved.impact, solved.pn_load, solved.mu,
+            solved.start_state, solved.mu_red, state.radius, dt, self.scene.integrator.slide_min, prev_distance,
+            t - prev_start)
         order = np.argsort(keys, kind="stable")
         out.memory = ContactMemory(
             keys=keys[order], approach=approach[order], sliding=new_state[order],
-            slide_start=slide_start[order], slide_steps=slide_steps[order], pn_load=solved.pn_load[order],
+            slide_start=slide_start[order], slide_steps=slide_steps[order], slide_distance=slide_distance[order],
+            pn_load=solved.pn_load[order],
             pt_load=solved.pt_load[:, order], dt=dt)

@@ -49,7 +49,7 @@ def make_integrator(scene: Scene, state: State):
     else:  # the scene validates the name; this guards the registry against drift
         raise ValueError(f"integrator.method = {method!r}: allowed: {', '.join(METHODS)}")
     base = g.outer_dt if method == "respa" else g.dt0
-    return integrator, forces, StepControl(g, integrator.adaptive, base)
+    return integrator, forces, StepControl(g, integrator.adaptive, base, integrator.order)
 
 
 __all__ = ["METHODS", "Attempt", "SimulationError", "StepControl", "make_integrator", "step_factor"]

@@ -13,6 +13,14 @@ The adaptive phi-rule grows and shrinks the step with Phi_K:
 
 A rejection past ``max_rejections`` in a row, or a step below ``dt_min``, ends the run
 with a :class:`SimulationError` saying when and why.
+
+Physical step limits (``integrator.step_limits``, adaptive phi-rule only, MODEL.md 10):
+the controller watches only the fixed point, so on top of it an accepted attempt must
+not move a closing contact by more than ``closing_displacement`` radii relative to its
+partner (dt <= closing_displacement / max(c / a)), and a slide of at least ``slide_min``
+radii must take the steps the coarse-step warning asks for (dt <= T_stop / N, N = 20
+for second-order methods, 400 for first-order ones). An attempt past a limit is retried
+at the limit; after an acceptance the next step starts at most at it.
 """
 
 from __future__ import annotations
@@ -21,6 +29,10 @@ import math
 
 from ..scene import Integrator
 from .base import SimulationError
+
+
+#: a step retried at (or continued after) a physical limit starts at this fraction of it
+LIMIT_MARGIN = 0.8
 
 
 def step_factor(g: Integrator, K: int, err_1: float, err_K: float, converged: bool) -> float:
@@ -51,13 +63,30 @@ class StepControl:
     count rejections.
     """
 
-    def __init__(self, g: Integrator, adaptive: bool, base_dt: float | None = None):
+    def __init__(self, g: Integrator, adaptive: bool, base_dt: float | None = None, order: int = 2):
         self.g = g
         self.adaptive = adaptive
         self.base_dt = g.dt0 if base_dt is None else base_dt
         self.dt = g.dt0
         self.rejected = 0
         self.rejections_in_row = 0
+        #: attempts retried at a physical step limit, and accepted steps the limits shortened
+        self.limited = 0
+        self.limited_steps = 0
+        self.limits_on = adaptive and g.step_limits
+        #: steps a friction stop needs for the method's order (the coarse-step warning's)
+        self.stop_steps = math.ceil(g.resolution_steps ** (2.0 / order) - 1e-9)
+
+    def physical_limit(self, closing_rate: float, slide_time: float) -> float:
+        """The largest step the physical limits allow for an attempt's contacts (s)."""
+        if not self.limits_on:
+            return math.inf
+        limit = math.inf
+        if closing_rate > 0.0:
+            limit = self.g.closing_displacement / closing_rate
+        if math.isfinite(slide_time):
+            limit = min(limit, slide_time / self.stop_steps)
+        return max(limit, self.g.dt_min)
 
     def next_dt(self, remaining: float, limit: float = math.inf) -> float:
         """The next attempt's step: the controller's (adaptive) or the fixed base step,
@@ -67,15 +96,25 @@ class StepControl:
             dt = remaining
         return dt
 
-    def verdict(self, dt: float, K: int, err_1: float, err: float, converged: bool, where: str) -> bool:
+    def verdict(self, dt: float, K: int, err_1: float, err: float, converged: bool, where: str,
+                limit: float = math.inf) -> bool:
         g = self.g
         if not self.adaptive:
             return True
+        if converged and dt > limit * (1.0 + 1e-9):
+            # past a physical limit: retry below it (not a convergence failure); the margin
+            # because the shorter attempt's contacts set a limit of their own
+            self.limited += 1
+            self.dt = LIMIT_MARGIN * limit
+            return False
         if converged:
             factor = step_factor(g, K, err_1, err, True)
             # a step shortened to end at the duration says nothing about the next one
             if dt >= self.dt * (1.0 - 1e-12):
                 self.dt = min(g.dt_max, factor * dt)
+            if self.dt > LIMIT_MARGIN * limit:
+                self.dt = LIMIT_MARGIN * limit  # the contacts that set it are still there next step
+                self.limited_steps += 1
             self.rejections_in_row = 0
             return True
         self.rejected += 1

@@ -113,17 +113,20 @@ def stop_fractions(ci, cj, nrm, V_start, V_end, pn_total, mu, start_state, mu_s,
 
 
 @jit
-def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_state, located, gap, closing,
-                    approach, impact, radius, skin, t, prev_start, prev_steps, out_state, out_approach,
-                    out_slide_start, out_slide_steps, out_stopped):
+def friction_update(ci, cj, nrm, V_start, V_plus, V_end, pn_total, pt_total, mu, start_state, located, gap, closing,
+                    approach, impact, radius, skin, t, dt, prev_start, prev_steps, prev_distance, out_state,
+                    out_approach, out_slide_start, out_slide_steps, out_slide_distance, out_stopped):
     """The contact's state after the step, what it remembers, and the stops.
 
     * state: -1 unloaded (no normal impulse); 1 sliding when |pt| reached mu pn (to a
       relative 1e-6) and the slip did not reverse within the step; 0 stuck otherwise;
     * approach: the closing speed of a contact still apart (the largest seen, frozen for
       the impact's restitution), 0 after an impact or once touching;
-    * slide_start / slide_steps: when the current slide began and how many steps it has
-      lasted; ``out_stopped[k]`` when a slide (state 1 at the start) ended stuck.
+    * slide_start / slide_steps / slide_distance: when the current slide began, how many
+      steps it has lasted and how far it has slipped (m, the trapezoidal sum of the slip
+      speed after the impulsive phase, ``V_plus``, to the end of the step: an impact's
+      friction acts at once and slips nothing); ``out_stopped[k]`` when a slide (state 1
+      at the start) ended stuck.
     ``pn_total``, ``pt_total``: the step's normal (M,) and friction (3, M) impulses.
     ``located``: contacts whose stop was located within the step and re-solved with the
     static test there (:func:`stop_fractions`): they stopped; on the cone they broke
@@ -160,8 +163,43 @@ def friction_update(ci, cj, nrm, V_start, V_end, pn_total, pt_total, mu, start_s
             out_approach[k] = 0.0
         continuing = start_state[k] == 1 and not located[k]
         out_slide_start[k] = prev_start[k] if continuing else t
+        rx, ry, rz = _relative(V_plus, i, j)
+        wpx, wpy, wpz = _tangential(rx, ry, rz, nx, ny, nz)
+        slipped = 0.5 * (math.sqrt(wpx * wpx + wpy * wpy + wpz * wpz)
+                         + math.sqrt(w1x * w1x + w1y * w1y + w1z * w1z)) * dt
+        out_slide_distance[k] = (prev_distance[k] if continuing else 0.0) + slipped
         if state == 1:
             out_slide_steps[k] = prev_steps[k] + 1 if continuing else 1
         else:
             out_slide_steps[k] = 0
         out_stopped[k] = located[k] or (continuing and state == 0)
+
+
+@jit
+def step_limit_measures(ci, cj, nrm, V, closing, impact, pn_total, mu, state_start, mu_red, radius, dt, min_slide,
+                        slid, elapsed):
+    """(largest closing rate c/a (1/s) of the closing contacts, shortest predicted stop
+    time (s) of the sliding contacts whose slide is at least ``min_slide`` radii long) for
+    the impulse model's physical step limits [MODEL.md 10]. A sliding contact with slip
+    speed w and load-bearing normal impulse P over dt (``pn_total``: the load phase's; an
+    impact's impulse acts at once, not over the slide) decelerates at mu P / (mu_red dt):
+    it stops after T = w mu_red dt / (mu P), having slid w T / 2 more, on top of ``slid``
+    (m) so far: a slide is judged by its whole length and duration (``elapsed`` s so far
+    plus T), not by what is left of it (else the steps shrink without end near the stop)."""
+    rate = 0.0
+    stop = math.inf
+    for k in range(ci.size):
+        i = ci[k]
+        j = cj[k]
+        a = radius[i] if j < 0 else min(radius[i], radius[j])
+        if closing[k] > 0.0:
+            rate = max(rate, closing[k] / a)
+        if state_start[k] != 1 or pn_total[k] <= 0.0 or mu[k] <= 0.0:
+            continue
+        rx, ry, rz = _relative(V, i, j)
+        wx, wy, wz = _tangential(rx, ry, rz, nrm[0, k], nrm[1, k], nrm[2, k])
+        w = math.sqrt(wx * wx + wy * wy + wz * wz)
+        T = w * mu_red[k] * dt / (mu[k] * pn_total[k])
+        if slid[k] + 0.5 * w * T >= min_slide * a:
+            stop = min(stop, elapsed[k] + T)
+    return rate, stop

@@ -210,36 +210,37 @@ def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, ele
     count = radius.size
     limit2 = rebuild_at * rebuild_at
     for s in range(n):
+        # one pass: the first half kick, the drift, and the end-of-step velocity the
+        # dashpot will see (predicted with this force)
         for i in range(count):
             w = 0.5 * h * inv_mass[i]
             q = charge[i] * _in_field_region(R[0, i], x_from) if electric_on else 0.0
             for d in range(3):
                 R_old[d, i] = R[d, i]
-            V[0, i] += w * (Fc[0, i] + q * ex)
-            V[1, i] += w * (Fc[1, i] + q * ey)
-            V[2, i] += w * (Fc[2, i] + q * ez)
+                F_old[d, i] = Fc[d, i]
+            ax = w * (Fc[0, i] + q * ex)
+            ay = w * (Fc[1, i] + q * ey)
+            az = w * (Fc[2, i] + q * ez)
+            V[0, i] += ax
+            V[1, i] += ay
+            V[2, i] += az
+            if not rotate:
+                R[0, i] += h * V[0, i]
+                R[1, i] += h * V[1, i]
+                R[2, i] += h * V[2, i]
+            V_pred[0, i] = V[0, i] + ax
+            V_pred[1, i] = V[1, i] + ay
+            V_pred[2, i] = V[2, i] + az
         if rotate:
             for i in range(count):
                 for d in range(3):
                     V_half[d, i] = V[d, i]
             boris_rotate(V, charge, inv_mass, bx, by, bz, h)
             drift_mean(R_old, V_half, V, h, R)
-        else:
             for i in range(count):
                 for d in range(3):
-                    R[d, i] += h * V[d, i]
-        # the contact work of the sub-step, trapezoidal in the displacement; the dashpot
-        # sees the end-of-step velocity predicted with the previous force
+                    V_pred[d, i] += V[d, i] - V_half[d, i]
         work = 0.0
-        for i in range(count):
-            w = 0.5 * h * inv_mass[i]
-            q = charge[i] * _in_field_region(R_old[0, i], x_from) if electric_on else 0.0
-            F_old[0, i] = Fc[0, i]
-            F_old[1, i] = Fc[1, i]
-            F_old[2, i] = Fc[2, i]
-            V_pred[0, i] = V[0, i] + w * (Fc[0, i] + q * ex)
-            V_pred[1, i] = V[1, i] + w * (Fc[1, i] + q * ey)
-            V_pred[2, i] = V[2, i] + w * (Fc[2, i] + q * ez)
         contact_forces(R, V_pred, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x,
                        facing, w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall,
                        tangential_damping, e0, e_min, v_star, mu_s, mu_d, h, Fc, Jc, stats)

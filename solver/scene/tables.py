@@ -194,6 +194,12 @@ class Integrator:
     F is a velocity jump F dt / (2m) that resting contacts must absorb: at the 2.5e-3 s of
     dt_max the near field kicked deposits (and the verification spring slid a pair that
     static friction must hold), at 1e-4 s it did not.
+    ``step_limits`` (adaptive-phi, MODEL.md 10): physical limits on top of the
+    controller that act only where they matter: every closing contact moves at most
+    ``closing_displacement`` radii relative to its partner per step, and a slide at least
+    ``slide_min`` radii long is resolved by enough steps for the method's order (those
+    the coarse-step warning asks for); a step past a limit is retried at the limit.
+    Off (``false``) in the named settings ``paper-literal`` and ``no-step-limits``.
     ``resolution_steps``: a friction stop or gyration turn resolved by fewer steps
     than this triggers the coarse-step warning.
     """
@@ -217,6 +223,9 @@ class Integrator:
     resolution_steps: int = 20
     outer_displacement: float = 0.1
     outer_dt: float = 1.0e-4
+    step_limits: bool = True
+    closing_displacement: float = 0.1
+    slide_min: float = 0.1
 
 
 @dataclass(frozen=True, kw_only=True)
