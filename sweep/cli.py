@@ -8,6 +8,7 @@ Exit status of ``run``: 0 every point done, 1 some points failed or timed out, 2
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from solver.cli import OneLineParser
@@ -29,6 +30,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="write and flush results at most this often (default: every row up to 64 "
                         "ranks, every second above)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--progress-every", type=float, default=5.0, metavar="SECONDS",
+                   help="off a terminal (mpiexec, srun, a log): a progress line at most this often while "
+                        "points finish (default 5; every 30 s or this while none does)")
     t = sub.add_parser("table", help="print the results table (one row per grid point, mean ± SE)",
                        description="The results of a sweep. Default: one row per grid point with the swept "
                                    "parameters and a few figures of merit as mean ± standard error over the "
@@ -79,6 +83,15 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _seconds(option: str, value: float, low: float, low_open: bool = False, high: float = 86400.0) -> None:
+    """Refuse NaN, infinite and out-of-range durations (a NaN flush interval would never flush)."""
+    from .grid import SweepError
+
+    if not (math.isfinite(value) and (value > low if low_open else value >= low) and value <= high):
+        bound = f"> {low:g}" if low_open else f">= {low:g}"
+        raise SweepError(f"{option} {value}: allowed: a finite number of seconds {bound} and <= {high:g}")
+
+
 def main(argv: list[str] | None = None) -> int:
     from .grid import SweepError
 
@@ -87,15 +100,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             if args.threads < 1:
                 raise SweepError(f"--threads {args.threads}: allowed: >= 1")
-            if args.grace < 0:
-                raise SweepError(f"--grace {args.grace}: allowed: >= 0")
+            _seconds("--grace", args.grace, 0.0)
+            if args.flush_interval is not None:
+                _seconds("--flush-interval", args.flush_interval, 0.0)
+            _seconds("--progress-every", args.progress_every, 0.0, low_open=True)
             from .mpi import run_sweep
 
-            if args.flush_interval is not None and args.flush_interval < 0:
-                raise SweepError(f"--flush-interval {args.flush_interval}: allowed: >= 0")
             return run_sweep(args.sweep, args.out, force=args.force, retry_failed=args.retry_failed,
                              threads=args.threads, progress=not args.quiet, grace=args.grace,
-                             flush_interval=args.flush_interval)
+                             flush_interval=args.flush_interval, progress_every=args.progress_every)
         if args.command == "table":
             return _table(args)
         if args.command == "plot":

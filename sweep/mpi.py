@@ -12,8 +12,35 @@ in-flight points may finish within the grace period, then the file is flushed an
 process exits with ``EXIT_CHECKPOINT`` ("checkpointed, requeue me"); running the same
 command again resumes from the file.
 
-Exit status: 0 every point done, 1 some points failed or timed out, 2 refused (bad sweep
-file, mis-launch, locked or foreign results file), 3 checkpointed (stopped by a signal).
+**Errors never hang the job.** The start runs in stages (parse the sweep file on every
+rank, plan on rank 0: lock, open the file, plan; broadcast: every rank checks it read the
+same definition; warm-up: compile the kernels on rank 0, then load them on the others).
+Each stage catches any exception on any rank and ends with one collective exchange of
+the outcomes, so every rank learns of a failure anywhere and all of them stop together:
+rank 0 prints one line (``error: ...``), a file this run created and wrote nothing into
+is removed, the lock is released, and every rank exits 2 (bad input, refused) or 1 (an
+internal error). Once points go out, a worker that fails outside a point (a point's own
+exception is recorded as a failed row) reports to rank 0, which stops handing out
+points, lets in-flight points finish (within ``--grace``), writes what it has and exits 1
+with one line; a failed write on rank 0 does the same. A rank that cannot reach rank 0,
+or a coordinator that broke, aborts the whole job (``MPI_Abort``) after closing the file.
+
+Testing aids (environment variables, used by the tests only):
+
+* ``SWEEP_FAULT=<stage>[:<rank>][,...]`` raises an error at that stage (on that rank, or
+  on every rank): ``parse``, ``plan``, ``broadcast``, ``warmup``, ``point`` (before each
+  point a rank runs, outside the point's own error handling), ``write`` (rank 0, before
+  writing a row), ``finish`` (rank 0, closing the file).
+* ``SWEEP_KILL_POINT=<index or id>``: the process SIGKILLs itself when it starts that point.
+* ``SWEEP_TRACEBACK=1`` also prints the traceback of an internal error.
+
+Killed MPICH jobs leave their shared-memory segment (``/dev/shm/mpich_shm_*``, 2 MB);
+each start removes those of this user that no process maps or holds open and that are
+older than ``SHM_MIN_AGE`` (:func:`remove_stale_shm`).
+
+Exit status: 0 every point done, 1 some points failed or timed out, or the sweep stopped
+on an error, 2 refused (bad sweep file, mis-launch, locked or foreign results file),
+3 checkpointed (stopped by a signal).
 """
 
 from __future__ import annotations
@@ -21,9 +48,12 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import stat
 import sys
 import threading
 import time
+import traceback
+import warnings
 from pathlib import Path
 
 from solver.provenance import library_versions
@@ -33,7 +63,7 @@ from .point import code_version, run_point
 from .store import LockFile, Store
 
 EXIT_OK, EXIT_FAILED_POINTS, EXIT_REFUSED, EXIT_CHECKPOINT = 0, 1, 2, 3
-TAG_READY, TAG_WORK, TAG_STOP, TAG_BEAT = 11, 12, 13, 14
+TAG_READY, TAG_WORK, TAG_STOP, TAG_BEAT, TAG_FATAL = 11, 12, 13, 14, 15
 HEARTBEAT_EVERY = 10.0
 #: the coordinator's polling period: short enough for a prompt reply, long enough that
 #: waking up (and taking the GIL from rank 0's own computation) costs next to nothing
@@ -41,6 +71,16 @@ POLL_INTERVAL = 0.002
 BATCH_ABOVE_RANKS = 64
 HEARTBEAT_LOST = 120.0
 POISON_ATTEMPTS = 2
+#: a worker that reported an error and hears nothing from rank 0 for this long aborts the job
+FATAL_WAIT = 30.0
+#: seconds between progress lines off a terminal while points finish (``--progress-every``)
+PROGRESS_EVERY = 5.0
+#: ... and while none finishes (a line that says the sweep is alive)
+PROGRESS_IDLE_EVERY = 30.0
+STAGES = ("parse", "plan", "broadcast", "warmup", "point", "write", "finish")
+SHM_DIR = Path("/dev/shm")
+SHM_PREFIX = "mpich_shm_"
+SHM_MIN_AGE = 60.0
 
 
 def _comm():
@@ -67,43 +107,217 @@ def launch_problem(size: int, rank: int, env=os.environ) -> str | None:
     return None
 
 
-class Progress:
-    """Points done / total, failures, elapsed, ETA on stderr (a line a minute off a terminal)."""
+# ---------------------------------------------------------------- errors and fault injection
 
-    def __init__(self, total: int, already: int, enabled: bool):
+
+class InjectedFault(RuntimeError):
+    """The error ``SWEEP_FAULT`` raises (tests only)."""
+
+
+def inject_fault(stage: str, rank: int) -> None:
+    """Raise :class:`InjectedFault` where ``SWEEP_FAULT`` names this stage (and rank)."""
+    spec = os.environ.get("SWEEP_FAULT", "")
+    for item in filter(None, (x.strip() for x in spec.split(","))):
+        name, _, where = item.partition(":")
+        if name == stage and where in ("", str(rank)):
+            raise InjectedFault(f"injected fault (SWEEP_FAULT={spec})")
+
+
+def describe(exc: BaseException) -> str:
+    """One line: the exception's type, message and where it was raised (file:line)."""
+    if os.environ.get("SWEEP_TRACEBACK"):
+        traceback.print_exception(exc)
+    frames = traceback.extract_tb(exc.__traceback__) if exc.__traceback__ else []
+    where = f" ({frames[-1].filename.rsplit('/', 1)[-1]}:{frames[-1].lineno})" if frames else ""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}{': ' + text if text else ''}{where}"
+
+
+def _attempt(stage: str, rank: int, work):
+    """(value, failure): run one start-up stage's local work; failure is (exit code, message)."""
+    try:
+        inject_fault(stage, rank)
+        return work(), None
+    except SweepError as exc:
+        return None, (EXIT_REFUSED, " ".join(str(exc).split()))
+    except Exception as exc:  # noqa: BLE001 - any error must reach every rank, not hang them
+        return None, (EXIT_FAILED_POINTS, f"sweep stopped at stage '{stage}' on rank {rank}: {describe(exc)}")
+
+
+def _agree(comm, failure, payload=None):
+    """Every rank's outcome of a stage, exchanged once: (the first failure or None, payloads).
+
+    The one collective call of a stage, made by every rank whatever happened in it, so a
+    failure on any rank stops all of them at the same point."""
+    if comm is None or comm.Get_size() == 1:
+        return failure, [payload]
+    pairs = comm.allgather((failure, payload))
+    failures = [f for f, _ in pairs if f is not None]
+    return (failures[0] if failures else None), [p for _, p in pairs]
+
+
+# ---------------------------------------------------------------- stale MPICH segments
+
+
+def _links(folder: Path) -> list[str]:
+    out = []
+    for fd in folder.iterdir():
+        try:
+            out.append(os.readlink(fd))
+        except OSError:  # closed meanwhile
+            continue
+    return out
+
+
+def _shm_in_use() -> set[str]:
+    """Names under /dev/shm that a process maps or holds open (/proc/*/maps and fd).
+
+    Processes that cannot be inspected (other users', protected ones such as init) are
+    skipped: an MPI rank of this user can always be inspected, and a rank that already
+    mapped its segment keeps it even if the name is removed."""
+    names: set[str] = set()
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            maps = (proc / "maps").read_text()
+            fds = _links(proc / "fd")
+        except OSError:  # ended meanwhile, or not ours to inspect
+            continue
+        for line in maps.splitlines():
+            if "/dev/shm/" in line:
+                names.add(line.split("/dev/shm/", 1)[1].split()[0])
+        names.update(t.split("/dev/shm/", 1)[1].split()[0] for t in fds if "/dev/shm/" in t)
+    return names
+
+
+def remove_stale_shm(min_age: float = SHM_MIN_AGE) -> list[str]:
+    """Remove this user's MPICH shared-memory segments that killed jobs left behind.
+
+    MPICH names them ``mpich_shm_<random>_<n>`` (no job or process id), so a segment is
+    judged stale when it belongs to this user, is older than ``min_age`` seconds (MPICH
+    maps it at start-up, within a second of creating it) and no process maps it or holds
+    it open (/proc/*/maps and fd). Other users' segments are left.
+    """
+    try:
+        entries = [p for p in SHM_DIR.iterdir() if p.name.startswith(SHM_PREFIX)]
+    except OSError:
+        return []
+    now, uid = time.time(), os.getuid()
+    candidates = []
+    for path in entries:
+        try:
+            st = path.lstat()
+        except OSError:
+            continue
+        if st.st_uid == uid and stat.S_ISREG(st.st_mode) and now - st.st_mtime >= min_age:
+            candidates.append(path)
+    if not candidates:
+        return []
+    in_use = _shm_in_use()
+    removed = []
+    for path in candidates:
+        if path.name not in in_use:
+            try:
+                path.unlink()
+                removed.append(path.name)
+            except OSError:
+                pass
+    return removed
+
+
+# ---------------------------------------------------------------- progress
+
+
+def _duration(seconds: float) -> str:
+    seconds = max(seconds, 0.0)
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{int(seconds // 60)} min {int(seconds % 60):02d} s"
+    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
+
+
+class Progress:
+    """Points done / total, failures, elapsed, ETA and points per minute on stderr.
+
+    On a terminal a live bar (redrawn at most every 0.5 s); otherwise (under mpiexec,
+    srun, in a log) one line at most every ``every`` seconds while points finish and
+    every ``PROGRESS_IDLE_EVERY`` seconds while none does, plus the first and the last.
+    """
+
+    def __init__(self, total: int, already: int, enabled: bool, every: float = PROGRESS_EVERY, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
         self.total = total
         self.done = already
         self.failed = 0
         self.start = time.time()
         self.session_done = 0
-        self.tty = sys.stderr.isatty()
+        self.tty = self.stream.isatty()
         self.enabled = enabled
+        self.every = every
+        self.idle_every = max(every, PROGRESS_IDLE_EVERY)
         self.last = 0.0
+        self.changed = False
+        self.lock = threading.Lock()
 
     def update(self, failed: bool, force: bool = False) -> None:
-        self.done += 1
-        self.session_done += 1
-        self.failed += int(failed)
+        with self.lock:
+            self.done += 1
+            self.session_done += 1
+            self.failed += int(failed)
+            self.changed = True
         self.show(force)
+
+    def line(self, now: float) -> str:
+        elapsed = now - self.start
+        left = self.total - self.done
+        rate = 60.0 * self.session_done / elapsed if elapsed > 0 and self.session_done else 0.0
+        eta = "0 s" if left <= 0 else (_duration(60.0 * left / rate) if rate > 0 else "-")
+        return (f"{self.done}/{self.total} points, {self.failed} failed, elapsed {_duration(elapsed)}, "
+                f"ETA {eta}, {rate:.3g} points/min")
 
     def show(self, force: bool = False) -> None:
         if not self.enabled:
             return
-        now = time.time()
-        if not force and now - self.last < (0.5 if self.tty else 60.0):
-            return
-        self.last = now
-        elapsed = now - self.start
-        left = self.total - self.done
-        eta = f"{elapsed / self.session_done * left:.0f} s" if self.session_done else "-"
-        line = (f"sweep: {self.done}/{self.total} points, {self.failed} failed, elapsed {elapsed:.0f} s, "
-                f"ETA {eta}")
-        sys.stderr.write(("\r" + line + " ") if self.tty else line + "\n")
-        sys.stderr.flush()
+        with self.lock:
+            now = time.time()
+            wait = 0.5 if self.tty else (self.every if self.changed else self.idle_every)
+            if not force and now - self.last < wait:
+                return
+            self.last = now
+            self.changed = False
+            text = self.line(now)
+            if self.tty:
+                filled = int(24 * self.done / self.total) if self.total else 24
+                self.stream.write(f"\rsweep [{'#' * filled:<24}] {text}  ")
+            else:
+                self.stream.write(f"sweep: {text}\n")
+            self.stream.flush()
+
+    def note(self, text: str) -> None:
+        """A line of its own (a failed point, a stop request) without breaking the bar."""
+        with self.lock:
+            self.stream.write(("\n" if self.tty and self.enabled and self.last else "") + text + "\n")
+            self.stream.flush()
+            self.last = 0.0 if self.tty else self.last
 
     def close(self) -> None:
-        if self.enabled and self.tty:
-            sys.stderr.write("\n")
+        if not self.enabled:
+            return
+        self.show(force=True)
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _say(show: bool, text: str) -> None:
+    if show:
+        sys.stderr.write(text + "\n")
+        sys.stderr.flush()
+
+
+# ---------------------------------------------------------------- the coordinator
 
 
 class _Coordinator:
@@ -126,6 +340,9 @@ class _Coordinator:
         self.lost: list[int] = []
         self.running: dict[int, int] = {}  # rank -> point index in flight
         self.suspects = {i for i in order if attempts.get(sweep.points[i].id, 0) > 0}
+        #: the first error that stopped the sweep (one line), or None
+        self.fatal: str | None = None
+        self.server_broken = False
 
     WAIT = -1
 
@@ -147,10 +364,11 @@ class _Coordinator:
                     break
             if pick is None:
                 return self.WAIT
-            index = self.queue.pop(pick)
+            index = self.queue[pick]
             point = self.sweep.points[index]
-            self.attempts[point.id] = self.attempts.get(point.id, 0) + 1
             self.store.record_attempt(point, rank, host, pid)  # before it runs: the poison rule
+            self.queue.pop(pick)
+            self.attempts[point.id] = self.attempts.get(point.id, 0) + 1
             self.running[rank] = index
             return index
 
@@ -158,21 +376,36 @@ class _Coordinator:
         point = self.sweep.points[index]
         with self.lock:
             self.running.pop(rank, None)
+            inject_fault("write", 0)
             self.store.write_row(point, row, positions, rank, host, self.attempts.get(point.id, 1))
             bad = row["status"] != "done"
             self.failed += int(bad)
             self.finished += 1
-            self.progress.update(bad)
-            if bad and row["status"] == "failed":
-                sys.stderr.write(f"\nsweep: point {point.index} ({point.id}) failed: {row['message']}\n")
+        self.progress.update(bad)
+        if bad and row["status"] == "failed":
+            self.progress.note(f"sweep: point {point.index} ({point.id}) failed: {row['message']}")
 
     def request_stop(self, why: str) -> None:
         if not self.stopping.is_set():
             self.stop_time = time.time()
             self.stopping.set()
-            sys.stderr.write(f"\nsweep: {why}: no more points are handed out; in-flight points may finish "
-                             f"within {self.grace:g} s\n")
-            sys.stderr.flush()
+            self.progress.note(f"sweep: {why}: no more points are handed out; in-flight points may finish "
+                               f"within {self.grace:g} s")
+
+    def fail(self, message: str, abandoned: int | None = None) -> None:
+        """An error stops the sweep: no more points are handed out, in-flight ones may finish
+        within the grace period; the first message is the one line reported at the end."""
+        with self.lock:
+            if self.fatal is None:
+                self.fatal = message
+            if abandoned is not None and self.store is not None:
+                try:  # it did not kill anything: not a suspect on resume
+                    self.store.record_abandoned(self.sweep.points[abandoned])
+                except Exception:  # noqa: BLE001 - the store may be what failed
+                    pass
+            if not self.stopping.is_set():
+                self.stop_time = time.time()
+                self.stopping.set()
 
 
 def _plan(sweep: Sweep, store: Store, retry_failed: bool, only: int | None) -> tuple[list[int], dict, int]:
@@ -207,13 +440,16 @@ def _plan(sweep: Sweep, store: Store, retry_failed: bool, only: int | None) -> t
 def _warm_up(sweep: Sweep) -> None:
     """Compile (rank 0) or load (others) the kernels of the base scene's terms."""
     import solver
+    from solver.health import SolverWarning
     from solver.scene import apply_overrides, scene_from_dict
 
     base = apply_overrides(sweep.base_dict, {"duration": 1e-4, "budget.max_steps": 2})
     scene = scene_from_dict(base)
     if scene.particles.generator == "rsa-sphere":
         scene = scene.replace(**{"particles.count": min(scene.particles.count, 20)})
-    solver.run(scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SolverWarning)
+        solver.run(scene)
 
 
 def _inject_fault(point) -> None:
@@ -224,125 +460,206 @@ def _inject_fault(point) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _run(sweep: Sweep, index: int):
+def _run(sweep: Sweep, index: int, rank: int = 0):
     point = sweep.points[index]
+    inject_fault("point", rank)
     _inject_fault(point)
     return run_point(point, sweep.base_dict)
 
 
+# ---------------------------------------------------------------- the start-up stages
+
+
 def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool = False,
               threads: int = 1, progress: bool = True, grace: float = 60.0, only: int | None = None,
-              flush_interval: float | None = None) -> int:
+              flush_interval: float | None = None, progress_every: float = PROGRESS_EVERY) -> int:
     comm = _comm()
-    size = comm.Get_size() if comm is not None else 1
-    rank = comm.Get_rank() if comm is not None else 0
     # A stop request can come while the sweep still loads, plans or compiles (a minute on a
     # cold cache): remember it from now on (after MPI's own handlers are installed), and let
     # the lead act on it as soon as it starts handing out points.
     early_stop: list[str] = []
-    for sig in (signal.SIGTERM, signal.SIGUSR1):
-        signal.signal(sig, lambda signum, frame: early_stop.append(signal.Signals(signum).name))
+    previous = {sig: signal.signal(sig, lambda signum, frame: early_stop.append(signal.Signals(signum).name))
+                for sig in (signal.SIGTERM, signal.SIGUSR1)}
+    try:
+        return _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace, only,
+                      flush_interval, progress_every, early_stop)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
-    def refuse(message: str) -> int:
+
+def _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace, only, flush_interval,
+           progress_every, early_stop) -> int:
+    size = comm.Get_size() if comm is not None else 1
+    rank = comm.Get_rank() if comm is not None else 0
+    show = progress and rank == 0
+
+    def refuse(failure) -> int:
+        code, message = failure
         if rank == 0:
-            sys.stderr.write(f"error: {' '.join(message.split())}\n")
-        return EXIT_REFUSED
+            sys.stderr.write(f"error: {message}\n")
+            sys.stderr.flush()
+        return code
 
-    problem = launch_problem(size, rank)
-    if problem:
-        return refuse(problem)
-    try:
-        sweep = load_sweep(sweep_path)
-    except SweepError as exc:
-        return refuse(str(exc))
-    from solver.kernels.jit import set_threads
+    # parse: every rank reads and checks the sweep file itself
+    def parse() -> Sweep:
+        problem = launch_problem(size, rank)
+        if problem:
+            raise SweepError(problem)
+        loaded = load_sweep(sweep_path)
+        from solver.kernels.jit import set_threads
 
-    set_threads(threads)
+        set_threads(threads)
+        return loaded
 
+    sweep, failure = _attempt("parse", rank, parse)
+    failure, _ = _agree(comm, failure)
+    if failure:
+        return refuse(failure)
+
+    # plan: rank 0 takes the lock, opens (or creates) the file and plans the points
     lock = LockFile(out)
-    store = None
-    plan_ok, message = True, ""
-    order: list[int] = []
-    attempts: dict = {}
-    already = 0
-    if rank == 0:
-        try:
-            if not Path(out).resolve().parent.is_dir():
-                raise SweepError(f"--out '{out}': its folder does not exist")
-            check_base_scene(sweep)
-            lock.acquire()
-            store = Store(out, sweep, force=force)
-            # batch the writes only where one writer could not keep up with every rank; after
-            # an unclean end write each attempt at once, so the poison rule sees every start
-            auto = 0.0 if size <= BATCH_ABOVE_RANKS else 1.0
-            interval = auto if flush_interval is None else flush_interval
-            store.flush_interval = 0.0 if store.last_run_unclean() else interval
-            order, attempts, already = _plan(sweep, store, retry_failed, only)
-        except SweepError as exc:
-            plan_ok, message = False, str(exc)
-            if store is not None:
-                store.close()
-            lock.release()
-    if comm is not None:
-        plan_ok = comm.bcast(plan_ok, root=0)
-    if not plan_ok:
-        return refuse(message)
+    opened: list[Store] = []
 
-    # compile once on rank 0, then the others load the cached kernels
-    if rank == 0:
-        _warm_up(sweep)
+    def plan():
+        remove_stale = remove_stale_shm()
+        if rank != 0:
+            return None
+        if Path(out).is_dir():
+            raise SweepError(f"--out '{out}' is a directory; give the results file's name")
+        if not Path(out).resolve().parent.is_dir():
+            raise SweepError(f"--out '{out}': its folder does not exist")
+        check_base_scene(sweep)
+        lock.acquire()
+        store = Store(out, sweep, force=force)
+        opened.append(store)
+        if remove_stale:
+            _say(show, f"sweep: removed {len(remove_stale)} stale MPICH shared-memory segment(s) of killed "
+                       f"jobs from {SHM_DIR}")
+        if store.rebuilt:
+            _say(show, f"sweep: {out} was left half-created by an earlier run (no results in it); rebuilt it")
+        # batch the writes only where one writer could not keep up with every rank; after
+        # an unclean end write each attempt at once, so the poison rule sees every start
+        auto = 0.0 if size <= BATCH_ABOVE_RANKS else 1.0
+        interval = auto if flush_interval is None else flush_interval
+        store.flush_interval = 0.0 if store.last_run_unclean() else interval
+        return _plan(sweep, store, retry_failed, only)
+
+    def give_up(failure) -> int:
+        if rank == 0:
+            for store in opened:
+                store.discard_if_new()
+            lock.release()
+        return refuse(failure)
+
+    planned, failure = _attempt("plan", rank, plan)
+    failure, _ = _agree(comm, failure)
+    if failure:
+        return give_up(failure)
+
+    # broadcast: every rank must have read the same definition as rank 0
+    fingerprint, failure = _attempt("broadcast", rank, lambda: sweep.fingerprint)
+    failure, prints = _agree(comm, failure, fingerprint)
+    if failure is None and any(fp != prints[0] for fp in prints):
+        odd = [k for k, fp in enumerate(prints) if fp != prints[0]]
+        failure = (EXIT_REFUSED, f"rank(s) {odd} read another sweep definition from '{sweep_path}' than "
+                                 f"rank 0 (the file changed while the sweep started, or the nodes see "
+                                 f"different files); start it again")
+    if failure:
+        return give_up(failure)
+
+    # warm-up: compile once on rank 0, then the others load the cached kernels
+    started = time.time()
+    _say(show, "sweep: compiling the kernels on rank 0 (about a minute the first time; later runs load "
+               "them from the cache) ...")
+    _, failure = _attempt("warmup", rank, lambda: _warm_up(sweep) if rank == 0 else None)
+    failure, _ = _agree(comm, failure)
+    if failure:
+        return give_up(failure)
+    _say(show, f"sweep: kernels ready on rank 0 in {time.time() - started:.1f} s")
     hosts = [socket.gethostname()]
-    if comm is not None:
-        comm.Barrier()
-        if rank != 0:
-            _warm_up(sweep)
-        hosts = comm.gather(socket.gethostname(), root=0)
-    try:
-        if rank != 0:
-            return _worker(comm, sweep)
-        return _lead(comm, sweep, store, lock, order, attempts, already, size, progress, grace, hosts,
-                     early_stop)
-    except Exception as exc:  # an internal error must not leave the other ranks waiting
-        import traceback
+    if size > 1:
+        started = time.time()
+        _, failure = _attempt("warmup", rank, lambda: _warm_up(sweep) if rank != 0 else None)
+        failure, hosts = _agree(comm, failure, socket.gethostname())
+        if failure:
+            return give_up(failure)
+        _say(show, f"sweep: kernels loaded on the other {size - 1} rank(s) in {time.time() - started:.1f} s")
 
-        traceback.print_exc()
-        sys.stderr.write(f"error: sweep rank {rank} stopped on an internal error: {exc}\n")
-        if rank == 0 and store is not None:
-            store.close()
-            lock.release()
+    if rank != 0:
+        return _worker(comm, sweep, rank)
+    order, attempts, already = planned
+    try:
+        return _lead(comm, sweep, opened[0], lock, order, attempts, already, size, progress, grace, hosts,
+                     early_stop, progress_every)
+    except Exception as exc:  # noqa: BLE001 - a last net: the workers must not wait for rank 0
+        opened[0].close()
+        lock.release()
+        sys.stderr.write(f"error: sweep stopped on rank 0: {describe(exc)}; results so far in {out}\n")
+        sys.stderr.flush()
         if comm is not None and size > 1:
             comm.Abort(EXIT_FAILED_POINTS)
         return EXIT_FAILED_POINTS
 
 
-def _worker(comm, sweep: Sweep) -> int:
+# ---------------------------------------------------------------- workers
+
+
+def _worker(comm, sweep: Sweep, rank: int) -> int:
     from mpi4py import MPI
 
     host, pid = socket.gethostname(), os.getpid()
     signal.signal(signal.SIGTERM, lambda *a: None)  # the lead decides; finish the point in hand
     signal.signal(signal.SIGUSR1, lambda *a: None)
-    comm.send((None, None, None, host, pid), dest=0, tag=TAG_READY)
-    while True:
-        req = comm.irecv(source=0, tag=MPI.ANY_TAG)
-        status = MPI.Status()
+    try:
+        comm.send((None, None, None, host, pid), dest=0, tag=TAG_READY)
         while True:
-            done, msg = req.test(status=status)
-            if done:
+            req = comm.irecv(source=0, tag=MPI.ANY_TAG)
+            status = MPI.Status()
+            while True:
+                done, msg = req.test(status=status)
+                if done:
+                    break
+                time.sleep(POLL_INTERVAL)
+            if status.Get_tag() == TAG_STOP:
                 break
-            time.sleep(POLL_INTERVAL)
-        if status.Get_tag() == TAG_STOP:
-            break
-        index = msg
-        beating = threading.Event()
-        beat = threading.Thread(target=_heartbeat, args=(comm, beating), daemon=True)
-        beat.start()
-        try:
-            row, positions = _run(sweep, index)
-        finally:
-            beating.set()
-            beat.join()
-        comm.send((index, row, positions, host, pid), dest=0, tag=TAG_READY)
+            index = msg
+            beating = threading.Event()
+            beat = threading.Thread(target=_heartbeat, args=(comm, beating), daemon=True)
+            beat.start()
+            try:
+                row, positions = _run(sweep, index, rank)
+            finally:
+                beating.set()
+                beat.join()
+            comm.send((index, row, positions, host, pid), dest=0, tag=TAG_READY)
+    except Exception as exc:  # noqa: BLE001 - report it to rank 0, which stops the sweep
+        return _worker_failed(comm, f"sweep stopped at stage 'point' on rank {rank}: {describe(exc)}")
     return EXIT_OK
+
+
+def _worker_failed(comm, message: str) -> int:
+    """Tell rank 0, wait for its stop; abort the job if it does not come."""
+    from mpi4py import MPI
+
+    try:
+        comm.send(message, dest=0, tag=TAG_FATAL)
+        deadline = time.time() + FATAL_WAIT
+        status = MPI.Status()
+        while time.time() < deadline:
+            if comm.Iprobe(source=0, tag=MPI.ANY_TAG, status=status):
+                tag = status.Get_tag()
+                comm.recv(source=0, tag=tag)
+                if tag == TAG_STOP:
+                    return EXIT_FAILED_POINTS
+                continue  # a point sent before rank 0 read the report: not run
+            time.sleep(POLL_INTERVAL)
+    except Exception:  # noqa: BLE001 - rank 0 is unreachable: abort below
+        pass
+    sys.stderr.write(f"error: {message} (rank 0 did not answer; the job is aborted)\n")
+    sys.stderr.flush()
+    comm.Abort(EXIT_FAILED_POINTS)
+    return EXIT_FAILED_POINTS  # pragma: no cover
 
 
 def _heartbeat(comm, stop: threading.Event) -> None:
@@ -351,7 +668,16 @@ def _heartbeat(comm, stop: threading.Event) -> None:
 
 
 def _serve(comm, coord: _Coordinator, workers: int) -> None:
-    """Rank 0's coordinator thread: answer requests, write rows, watch for lost ranks."""
+    """Rank 0's coordinator thread; if it breaks itself, the lead aborts the job."""
+    try:
+        _serve_loop(comm, coord, workers)
+    except Exception as exc:  # noqa: BLE001
+        coord.server_broken = True
+        coord.fail(f"sweep stopped on rank 0 (the coordinator broke): {describe(exc)}")
+
+
+def _serve_loop(comm, coord: _Coordinator, workers: int) -> None:
+    """Answer requests, write rows, watch for lost ranks."""
     from mpi4py import MPI
 
     status = MPI.Status()
@@ -359,6 +685,14 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
     in_flight: dict[int, int] = {}
     heard: dict[int, float] = {}
     waiting: dict[int, tuple] = {}
+
+    def hand_out(source: int, host: str, pid: int):
+        try:
+            return coord.next_point(source, host, pid)
+        except Exception as exc:  # noqa: BLE001 - recording the attempt failed: stop
+            coord.fail(f"sweep stopped at stage 'write' on rank 0: {describe(exc)}")
+            return None
+
     while active > 0:
         if comm.Iprobe(source=MPI.ANY_SOURCE, tag=MPI.ANY_TAG, status=status):
             source, tag = status.Get_source(), status.Get_tag()
@@ -366,11 +700,22 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
             heard[source] = time.time()
             if tag == TAG_BEAT:
                 continue
+            if tag == TAG_FATAL:
+                waiting.pop(source, None)
+                coord.fail(msg, abandoned=in_flight.pop(source, None))
+                with coord.lock:
+                    coord.running.pop(source, None)
+                comm.send(None, dest=source, tag=TAG_STOP)
+                active -= 1
+                continue
             index, row, positions, host, pid = msg
             if index is not None:
                 in_flight.pop(source, None)
-                coord.finish(index, row, positions, source, host)
-            nxt = coord.next_point(source, host, pid)
+                try:
+                    coord.finish(index, row, positions, source, host)
+                except Exception as exc:  # noqa: BLE001 - the row is lost (computed again on resume)
+                    coord.fail(f"sweep stopped at stage 'write' on rank 0: {describe(exc)}")
+            nxt = hand_out(source, host, pid)
             if nxt is None:
                 comm.send(None, dest=source, tag=TAG_STOP)
                 active -= 1
@@ -381,12 +726,13 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
                 comm.send(nxt, dest=source, tag=TAG_WORK)
             continue
         time.sleep(POLL_INTERVAL)
+        coord.progress.show()
         if coord.store is not None and coord.store.flush_interval > 0:
             with coord.lock:
                 if coord.store is not None:
                     coord.store.maybe_flush()
         for source, (host, pid) in list(waiting.items()):
-            nxt = coord.next_point(source, host, pid)
+            nxt = hand_out(source, host, pid)
             if nxt == coord.WAIT:
                 continue
             del waiting[source]
@@ -404,72 +750,122 @@ def _serve(comm, coord: _Coordinator, workers: int) -> None:
                 coord.lost.append(source)
                 with coord.lock:
                     coord.running.pop(source, None)
-                sys.stderr.write(f"\nsweep: rank {source} silent for {HEARTBEAT_LOST:g} s, declared lost; "
-                                 f"its point {lost} is left for a resume\n")
+                coord.progress.note(f"sweep: rank {source} silent for {HEARTBEAT_LOST:g} s, declared lost; "
+                                    f"its point {lost} is left for a resume")
                 active -= 1
 
 
+# ---------------------------------------------------------------- rank 0
+
+
 def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, size, show, grace,
-          hosts, early_stop=()) -> int:
-    progress = Progress(len(sweep.points), already, show)
+          hosts, early_stop=(), progress_every: float = PROGRESS_EVERY) -> int:
+    progress = Progress(len(sweep.points), already, show, every=progress_every)
     coord = _Coordinator(sweep, store, order, attempts, progress, grace)
-    store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts),
-                     "job_id": os.environ.get("SLURM_JOB_ID", ""),
-                     "command": " ".join(sys.argv), "code_version": code_version(),
-                     **library_versions(), "planned": len(order), "already_done": already})
+    try:
+        store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts),
+                         "job_id": os.environ.get("SLURM_JOB_ID", ""),
+                         "command": " ".join(sys.argv), "code_version": code_version(),
+                         **library_versions(), "planned": len(order), "already_done": already})
+    except Exception as exc:  # noqa: BLE001 - nothing handed out yet: stop every rank now
+        coord.fail(f"sweep stopped at stage 'write' on rank 0: {describe(exc)}")
 
     def on_signal(signum, frame):
         coord.request_stop(f"received {signal.Signals(signum).name}")
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGUSR1, signal.SIGINT)}
     if early_stop:
-        coord.request_stop(f"received SIG{early_stop[0]} while starting")
+        coord.request_stop(f"received {early_stop[0]} while starting")
     server = None
     if comm is not None and size > 1:
         server = threading.Thread(target=_serve, args=(comm, coord, size - 1), daemon=True)
         server.start()
     watchdog = threading.Thread(target=_grace_watch, args=(coord, store, lock), daemon=True)
     watchdog.start()
+    ticker = threading.Event()
+    if server is None:  # the coordinator thread shows the idle lines; without one, a ticker does
+        threading.Thread(target=_tick, args=(progress, ticker), daemon=True).start()
     host, pid = socket.gethostname(), os.getpid()
     progress.show(force=True)
-    while True:
-        index = coord.next_point(0, host, pid)
-        if index is None:
-            break
-        if index == coord.WAIT:
-            time.sleep(0.05)
-            continue
-        row, positions = _run(sweep, index)
-        coord.finish(index, row, positions, 0, host)
+    stage = "point"
+    try:
+        while True:
+            stage = "write"
+            index = coord.next_point(0, host, pid)
+            if index is None:
+                break
+            if index == coord.WAIT:
+                time.sleep(0.05)
+                continue
+            stage = "point"
+            row, positions = _run(sweep, index, 0)
+            stage = "write"
+            coord.finish(index, row, positions, 0, host)
+    except Exception as exc:  # noqa: BLE001 - stop handing out; the others finish in-flight points
+        coord.fail(f"sweep stopped at stage '{stage}' on rank 0: {describe(exc)}",
+                   abandoned=coord.running.get(0) if stage == "point" else None)
     if server is not None:
         while server.is_alive():
             server.join(timeout=0.5)
+    ticker.set()
     for s, h in old.items():
         signal.signal(s, h)
-    progress.close()
     remaining = len(coord.queue)
-    checkpointed = coord.stopping.is_set() and (remaining > 0 or coord.lost)
-    outcome = "checkpointed" if checkpointed else ("completed" if not coord.lost else "ranks lost")
-    with coord.lock:
-        latest = store.latest_status()
-        not_done = sum(latest.get(p.id) != "done" for p in sweep.points)
-        store.end_run(outcome, {"finished": coord.finished, "failed": coord.failed, "left": remaining,
-                                "lost_ranks": coord.lost, "not_done_in_file": not_done})
-        store.close()
-        coord.store = None
+    try:
+        inject_fault("finish", 0)
+        progress.close()
+        checkpointed = coord.stopping.is_set() and (remaining > 0 or coord.lost) and coord.fatal is None
+        outcome = ("failed" if coord.fatal else "checkpointed" if checkpointed
+                   else ("completed" if not coord.lost else "ranks lost"))
+        with coord.lock:
+            latest = store.latest_status()
+            not_done = sum(latest.get(p.id) != "done" for p in sweep.points)
+            store.end_run(outcome, {"finished": coord.finished, "failed": coord.failed, "left": remaining,
+                                    "lost_ranks": coord.lost, "not_done_in_file": not_done,
+                                    **({"error": coord.fatal} if coord.fatal else {})})
+            store.close()
+            coord.store = None
+    except Exception as exc:  # noqa: BLE001
+        with coord.lock:
+            store.close()
+            coord.store = None
+        lock.release()
+        message = f"sweep stopped at stage 'finish' on rank 0: {describe(exc)}"
+        sys.stderr.write(f"error: {message}; results so far in {store.path} (run the same command to "
+                         f"resume)\n")
+        sys.stderr.flush()
+        return _end(comm, coord, EXIT_FAILED_POINTS)
     lock.release()
+    if coord.fatal:
+        sys.stderr.write(f"error: {coord.fatal}; {coord.finished} point(s) of this run are in {store.path} "
+                         f"({remaining} left; run the same command to resume)\n")
+        sys.stderr.flush()
+        return _end(comm, coord, EXIT_FAILED_POINTS)
     sys.stderr.write(f"sweep: {outcome}: {coord.finished} points this run ({coord.failed} not done), "
                      f"{remaining} left; results in {store.path}\n")
-    if coord.lost and comm is not None:
-        comm.Abort(EXIT_CHECKPOINT)  # a lost rank would hang MPI_Finalize
     if checkpointed:
-        return EXIT_CHECKPOINT
-    return EXIT_FAILED_POINTS if not_done else EXIT_OK
+        return _end(comm, coord, EXIT_CHECKPOINT)
+    return _end(comm, coord, EXIT_FAILED_POINTS if not_done else EXIT_OK)
+
+
+def _end(comm, coord: _Coordinator, code: int) -> int:
+    """The lead's exit: a rank that may still wait for rank 0 (lost, or its coordinator
+    broke) would hang MPI_Finalize, so those cases abort the job (the file is closed)."""
+    if comm is not None and comm.Get_size() > 1 and (coord.lost or coord.server_broken):
+        sys.stderr.flush()
+        comm.Abort(EXIT_CHECKPOINT if coord.lost and not coord.fatal else EXIT_FAILED_POINTS)
+    return code
+
+
+def _tick(progress: Progress, stop: threading.Event) -> None:
+    while not stop.wait(1.0):
+        progress.show()
 
 
 def _grace_watch(coord: _Coordinator, store: Store, lock: LockFile) -> None:
     """After a stop request, leave at the end of the grace period even if rank 0's own
-    point is still running: flush, close, release the lock, exit 'checkpointed'."""
+    point is still running: flush, close, release the lock, exit 'checkpointed' (or 1
+    after an error)."""
     coord.stopping.wait()
     deadline = coord.stop_time + coord.grace
     while time.time() < deadline:
@@ -479,16 +875,24 @@ def _grace_watch(coord: _Coordinator, store: Store, lock: LockFile) -> None:
     with coord.lock:
         if coord.store is None:
             return
-        for index in coord.running.values():
-            store.record_abandoned(coord.sweep.points[index])
-        store.end_run("checkpointed", {"finished": coord.finished,
-                                       "abandoned": sorted(coord.running.values())})
+        try:
+            for index in coord.running.values():
+                store.record_abandoned(coord.sweep.points[index])
+            store.end_run("failed" if coord.fatal else "checkpointed",
+                          {"finished": coord.finished, "abandoned": sorted(coord.running.values()),
+                           **({"error": coord.fatal} if coord.fatal else {})})
+        except Exception:  # noqa: BLE001 - the store may be what failed; leave anyway
+            pass
         store.close()
         coord.store = None
     lock.release()
-    sys.stderr.write("sweep: checkpointed (grace period over, in-flight points abandoned)\n")
+    if coord.fatal:
+        sys.stderr.write(f"error: {coord.fatal}; grace period over, in-flight points abandoned; results so "
+                         f"far in {store.path}\n")
+    else:
+        sys.stderr.write("sweep: checkpointed (grace period over, in-flight points abandoned)\n")
     sys.stderr.flush()
-    os._exit(EXIT_CHECKPOINT)
+    os._exit(EXIT_FAILED_POINTS if coord.fatal else EXIT_CHECKPOINT)
 
 
 def _count(hosts: list[str]) -> dict[str, int]:

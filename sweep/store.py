@@ -94,31 +94,83 @@ POINT_DTYPE = np.dtype([("point_id", "S16"), ("index", np.int64), ("seed", np.in
                         ("replica", np.int64), ("params", STR)])
 
 
+DATASETS = ("points", "results", "attempts", "runs", "abandoned", "positions")
+
+
 class Store:
-    """The results file of one sweep, opened by the writing rank only."""
+    """The results file of one sweep, opened by the writing rank only.
+
+    A new file is built under a temporary name and renamed into place once complete, so
+    no half-created results file is ever left under ``--out``. A sweep file that an
+    older version left half-created (its tables missing, no result rows) holds nothing
+    computed and is rebuilt in place (``self.rebuilt``).
+    """
 
     def __init__(self, path: str | Path, sweep: Sweep, force: bool = False):
         self.path = Path(path)
         self.sweep = sweep
         self.dtype = results_dtype(sweep)
+        self.created = False
+        self.rebuilt = False
+        if self.path.is_dir():
+            raise SweepError(f"results file '{self.path}' is a directory; choose a file name for --out")
         exists = self.path.exists()
+        if exists and not h5py.is_hdf5(self.path):
+            if self.path.stat().st_size > 0:
+                raise SweepError(f"results file '{self.path}' exists and is not an HDF5 file; it is left "
+                                 f"as it is; choose another --out")
+            exists = False  # an empty file (e.g. touched): nothing in it to keep
+        if not exists:
+            self._create_new()
+            self.created = True
         try:
-            self.file = h5py.File(self.path, "a" if exists else "w-")
+            self.file = h5py.File(self.path, "a")
         except OSError as exc:
             raise SweepError(f"results file '{self.path}': cannot open for writing ({exc})".replace(
                 "\n", " ")) from None
-        if exists and self.file.attrs.get("format") == FORMAT:
+        if self.created:
+            return
+        if self.file.attrs.get("format") == FORMAT:
+            if not all(name in self.file for name in DATASETS):
+                self._rebuild()
             self._check_resume(force)
-        elif exists and len(self.file.keys()) > 0:
+        elif len(self.file.keys()) > 0 or len(self.file.attrs) > 0:
             self.file.close()
-            raise SweepError(f"results file '{self.path}' exists and is not a sweep file; "
-                             f"choose another --out")
-        else:
-            self._create()
+            raise SweepError(f"results file '{self.path}' exists and is not a sweep file; it is left as it "
+                             f"is; choose another --out")
+        else:  # an empty HDF5 file
+            self._create(self.file)
 
     # ---------------------------------------------------------------- create / resume
-    def _create(self) -> None:
+    def _create_new(self) -> None:
+        """Build the file under a temporary name, then rename it into place."""
+        tmp = self.path.with_name(f"{self.path.name}.part-{os.getpid()}")
+        try:
+            with h5py.File(tmp, "w") as f:
+                self._create(f)
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            why = " ".join(str(exc).split())
+            raise SweepError(f"results file '{self.path}': cannot create it ({why})") from None
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    def _rebuild(self) -> None:
+        """A sweep file left half-created: rebuild it if it holds no result rows."""
         f = self.file
+        if "results" in f and f["results"].shape[0] > 0:
+            f.close()
+            raise SweepError(f"results file '{self.path}' is damaged (tables missing: "
+                             f"{', '.join(n for n in DATASETS if n not in f)}) but holds results; it is left "
+                             f"as it is; choose another --out")
+        for name in list(f.keys()):
+            del f[name]
+        for name in list(f.attrs.keys()):
+            del f.attrs[name]
+        self._create(f)
+        self.rebuilt = True
+
+    def _create(self, f) -> None:
         sw = self.sweep
         f.attrs["format"] = FORMAT
         f.attrs["name"] = sw.name
@@ -137,6 +189,18 @@ class Store:
         f.create_dataset("positions", shape=(0, 3), maxshape=(None, 3), dtype=np.float64,
                          chunks=(8192, 3))
         f.flush()
+
+    def discard_if_new(self) -> None:
+        """Close, and remove the file if this run created it and wrote no row into it (a
+        sweep that stops before its first point leaves nothing behind)."""
+        rows = 0
+        try:
+            rows = self.file["results"].shape[0] + sum(len(b) for b in self._pending()["results"])
+        except Exception:  # noqa: BLE001 - a broken file: keep it
+            rows = 1
+        self.close()
+        if self.created and rows == 0:
+            self.path.unlink(missing_ok=True)
 
     def _check_resume(self, force: bool) -> None:
         f = self.file
@@ -384,6 +448,9 @@ class LockFile:
         for _ in range(2):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except IsADirectoryError:
+                raise SweepError(f"lock file {self.path} is a directory; remove it or choose another "
+                                 f"--out") from None
             except FileExistsError:
                 try:
                     info = json.loads(self.path.read_text() or "{}")
@@ -395,10 +462,21 @@ class LockFile:
                         f"results file is in use: lock {self.path} held by host {info.get('host')}, pid "
                         f"{info.get('pid')}, job {info.get('job_id') or '-'}; if that run is gone, delete "
                         f"the lock file") from None
-                self.path.unlink(missing_ok=True)
+                try:
+                    self.path.unlink(missing_ok=True)
+                except OSError as exc:
+                    raise SweepError(f"cannot remove the stale lock {self.path} ({reason}): "
+                                     f"{exc.strerror or exc}") from None
                 continue
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self._info(), fh)
+            except OSError as exc:  # a read-only file system, a folder without write permission
+                raise SweepError(f"--out '{self.path.with_suffix('')}': cannot create the lock file "
+                                 f"{self.path} ({exc.strerror or exc}); choose a writable folder") from None
+            try:
+                with os.fdopen(fd, "w") as fh:
+                    json.dump(self._info(), fh)
+            except OSError as exc:
+                self.path.unlink(missing_ok=True)
+                raise SweepError(f"cannot write the lock file {self.path} ({exc.strerror or exc})") from None
             self.held = True
             return
         raise SweepError(f"could not take the lock {self.path}")
