@@ -10,7 +10,10 @@
    kernel, contact detection, contact solve, the rest);
 3. the JIT cost: a first process with an empty numba cache (cold compile) and a second one
    with the cache warm (it must compile nothing), each minus a process that only imports
-   numpy, numba and h5py.
+   numpy, numba and h5py;
+4. soft contacts: the sub-step on a loaded 1000-particle block (ns per particle per
+   sub-step), LIGGGHTS on the same deposit where it is installed, and cluster-impact with
+   the named setting ``soft`` (wall time and split).
 
 Machines are shared and noisy: kernel figures are medians of interleaved repeats; the scene
 runs once each (minutes); quote ratios.
@@ -116,11 +119,62 @@ def scene_benchmark(duration: float, overrides: dict | None = None) -> dict:
     }
 
 
+def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
+    """ns per particle per sub-step of the soft contacts on a loaded deposit.
+
+    A block of side^3 spheres (a = 0.05 m) on a simple cubic lattice, overlapping their
+    neighbours and the wall by 0.2 % of a radius and pressed on the wall by q E = 10^4 N:
+    six contacts per interior particle (the issue asks for about 6), at the stiffness of
+    1 % overlap at 50 m/s and its sub-step (t_c / 40). Median of ``repeats`` timings of
+    200 sub-steps each.
+    """
+    import numpy as np
+
+    import solver
+    from solver.contacts.soft import SoftContacts
+    from solver.state import initial_state
+
+    a = 0.05
+    gap = 2 * a * (1 - 0.002)
+    grid = np.arange(side) * gap
+    x, y, z = np.meshgrid(6.0 - a * (1 - 0.002) - grid, grid - grid.mean(), grid - grid.mean(), indexing="ij")
+    n = side**3
+    scene = solver.load_scene("cluster-impact", {"particles.count": n, "particles.sphere_radius": 2.0,
+                                                 "field.E": [1e4, 0, 0], "contact.model": "soft",
+                                                 "integrator.method": "respa", "contact.approach_speed": 50.0,
+                                                 "contact.max_overlap": 0.01, "contact.substep_fraction": 0.025})
+    state = initial_state(scene)
+    state.R = np.ascontiguousarray(np.vstack([x.ravel(), y.ravel(), z.ravel()]))
+    state.V = np.zeros_like(state.R)
+    model = SoftContacts(scene, state)
+    R, V = state.R.copy(), state.V.copy()
+    model.advance(state, R, V, 10 * model.substep)  # compile or load, and settle the first forces
+    contacts = (2 * int(np.count_nonzero(model.p_active)) + int(np.count_nonzero(model.w_active))) / n
+    times = []
+    for _ in range(repeats):
+        R, V = state.R.copy(), state.V.copy()
+        before = model.substeps_done
+        t0 = time.perf_counter()
+        model.advance(state, R, V, 200 * model.substep)
+        times.append((time.perf_counter() - t0) / (model.substeps_done - before) / n * 1e9)
+    return {"particles": n, "contacts_per_particle": contacts, "substep_s": model.substep,
+            "stiffness_n_per_m": model.k_n, "ns_per_particle_substep": float(np.median(times)),
+            "all_ns": sorted(times)}
+
+
+def accurate_scene_benchmark(duration: float) -> dict:
+    """cluster-impact at E = 1000 with the named setting ``soft`` (the candidate accurate
+    default): wall time and its split."""
+    out = scene_benchmark(duration, load_setting("soft"))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m solver.bench", description=__doc__.split("\n")[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="0.2 s of the scene instead of 1 s")
     p.add_argument("--skip-paper", action="store_true", help="leave out the paper-literal scheme")
+    p.add_argument("--skip-soft", action="store_true", help="leave out the soft-contact benchmarks")
     args = p.parse_args(argv)
     from .bench_kernels import kernel_benchmark
     from .kernels.jit import set_threads
@@ -130,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     kernels = kernel_benchmark(sizes=(1000, 4000))
     default = scene_benchmark(duration)
     paper = None if args.skip_paper else scene_benchmark(duration, PAPER_LITERAL)
+    substep = None if args.skip_soft else contact_substep_benchmark()
+    accurate = None if args.skip_soft else accurate_scene_benchmark(duration)
+    liggghts = None if args.skip_soft else _liggghts_ns()
     jit = jit_cost()
     out = {
         "kernel_ns_per_pair": kernels["kernel_ns_per_pair"],
@@ -143,6 +200,11 @@ def main(argv: list[str] | None = None) -> int:
         "scene_default": default,
         "scene_paper_literal": paper,
         "paper_over_default": None if paper is None else paper["wall_s"] / default["wall_s"],
+        "contact_substep": substep,
+        "contact_substep_ns_per_particle": None if substep is None else substep["ns_per_particle_substep"],
+        "scene_soft": accurate,
+        "accurate_scene_wall_s": None if accurate is None else accurate["wall_s"],
+        "liggghts_ns_per_particle_step": liggghts,
         "cached_start_s": jit["cached_start_s"],
         "jit": jit,
         "cpu": _cpu(),
@@ -172,9 +234,31 @@ def main(argv: list[str] | None = None) -> int:
               f"overlap max {row['max_pair_overlap']:.3g}, final {row['final_max_pair_overlap']:.3g} radii")
     if paper is not None:
         print(f"  paper-literal / default wall time: {out['paper_over_default']:.2f}")
+    if accurate is not None:
+        row = accurate
+        print(f"  {'soft':13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  outer steps {row['accepted']}; "
+              f"time: kernel {row['near_field_kernel_s']:.2f} s, neighbour list {row['contact_detection_s']:.2f} s, "
+              f"contact sub-steps {row['contact_solve_s']:.2f} s, rest {row['rest_s']:.2f} s")
+    if substep is not None:
+        print(f"soft contact sub-step, {substep['particles']} particles, {substep['contacts_per_particle']:.1f} "
+              f"contacts per particle: {substep['ns_per_particle_substep']:.1f} ns per particle per sub-step"
+              + (f" (LIGGGHTS, same particles, k_n and step: {liggghts:.1f} ns per particle-step, ratio "
+                 f"{liggghts / substep['ns_per_particle_substep']:.2f})" if liggghts else " (LIGGGHTS not installed)"))
     print(f"JIT: cold compile {jit['cold_compile_s']:.1f} s; a second process with the cache warm adds "
           f"{jit['cached_start_s']:.2f} s and compiles {jit['cached_cache_misses']} functions")
     return 0
+
+
+def _liggghts_ns() -> float | None:
+    """LIGGGHTS on the same kind of deposit, ns per particle-step, where it is installed."""
+    try:
+        from verify.liggghts_bench import liggghts_ns_per_particle_step
+    except ImportError:
+        return None
+    try:
+        return liggghts_ns_per_particle_step()
+    except Exception:  # not installed, or it failed: the benchmark says so, it does not stop
+        return None
 
 
 def _cpu() -> str:

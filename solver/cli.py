@@ -51,7 +51,8 @@ def _toml(value) -> str:
 
 def _load(source: str, overrides: list[str]):
     """The scene of ``solver run``, with one-line errors that name the file (or preset)."""
-    from .scene import SceneError, apply_overrides, read_scene_dict, scene_from_dict
+    from .health import memory_problem
+    from .scene import SceneError, apply_overrides, particle_count, read_scene_dict, scene_from_dict
 
     path = Path(source)
     try:
@@ -67,30 +68,35 @@ def _load(source: str, overrides: list[str]):
     where = f"scene file '{source}'" if path.exists() else f"scene '{source}'"
     if overrides:
         where += " with --set"
+    for item in overrides:
+        key = item.split("=", 1)[0].strip()
+        if "=" not in item or not key or not all(key.split(".")):
+            raise SceneError(f"--set '{item}': expected key.path=value with a non-empty dotted key, e.g. "
+                             f"field.E=[1000,0,0]")
     try:
         scene = scene_from_dict(apply_overrides(data, overrides) if overrides else data)
     except SceneError as exc:
         message = str(exc)
         raise SceneError(message if message.startswith(("scene file", "--set")) else f"{where}: {message}"
                          ) from None
-    return scene
+    problem = memory_problem(particle_count(scene))  # before anything is allocated
+    if problem:
+        raise SceneError(f"{where}: {problem}")
+    return scene, where
 
 
 def _cmd_run(args) -> int:
     import warnings
 
     from . import io
-    from .health import SolverWarning, memory_problem
+    from .health import SolverWarning
     from .run import run
-    from .scene import SceneError, load_setting, particle_count
+    from .scene import SceneError, load_setting
 
     overrides: dict = {}
     for name in args.setting:
         overrides.update(load_setting(name))
-    scene = _load(args.scene, [*(f"{k}={_toml(v)}" for k, v in overrides.items()), *args.overrides])
-    problem = memory_problem(particle_count(scene))
-    if problem:
-        raise SceneError(problem)
+    scene, where = _load(args.scene, [*(f"{k}={_toml(v)}" for k, v in overrides.items()), *args.overrides])
     inputs = (args.scene,) if Path(args.scene).exists() else ()
     if args.out:  # refuse a bad target before computing anything
         problem = io.output_problem(args.out, force=args.force, inputs=inputs)
@@ -98,7 +104,10 @@ def _cmd_run(args) -> int:
             raise SceneError(problem)
     with warnings.catch_warnings():  # printed below as 'warning:' lines, once
         warnings.simplefilter("ignore", SolverWarning)
-        result = run(scene, progress=not args.quiet and not args.json)
+        try:
+            result = run(scene, progress=not args.quiet and not args.json)
+        except SceneError as exc:  # found while placing the particles (overlaps, RSA)
+            raise SceneError(f"{where}: {exc}") from None
     if args.out:
         # the target may have changed while the run computed (a sweep started on it):
         # never replace a protected file; keep the run under a name of its own instead

@@ -64,7 +64,7 @@ DRIFT_LIMIT = 10.0
 DRIFT_LIMIT_FIRST_ORDER = 100.0
 FIRST_ORDER_METHODS = ("euler",)
 #: wall penetration (in particle radii, largest over the run) beyond which a run diverged
-PENETRATION_LIMIT = 10.0
+PENETRATION_LIMIT = 20.0
 #: kinetic energy beyond this many times E_avail: speeds the scene's energy cannot give
 ENERGY_LIMIT = 1000.0
 

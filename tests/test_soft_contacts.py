@@ -224,3 +224,19 @@ def test_soft_contacts_need_respa_and_respa_needs_soft_contacts():
         solver.load_scene("head-on", {"integrator.method": "respa"})
     with pytest.raises(solver.SceneError, match="contact.model"):
         solver.load_scene("head-on", {"contact.model": "hard"})
+
+
+def test_damping_table_matches_the_law():
+    # the kernel interpolates laws.soft.damping_ratio sampled over the law's range; every
+    # speed must get the damping of the exact zeta to 1e-6
+    from solver.contacts.soft import SoftContacts
+    from solver.kernels import soft as ks
+    from solver.state import initial_state
+
+    scene = solver.load_scene("head-on", {**SOFT, "contact.approach_speed": 10.0})
+    model = SoftContacts(scene, initial_state(scene))
+    k = model.k_n
+    for c in (0.0, 0.7, 2.0, 3.3, 5.9, 6.1, 40.0):
+        e = restitution(c, 0.5, 0.2, 10.0)
+        damping = ks._begin(c, MASS / 2, k, 0.5, 0.2, 10.0, model.zeta_table, model.e_low, model.e_high)
+        assert damping == pytest.approx(2 * soft.damping_ratio(e) * math.sqrt(k * MASS / 2), rel=1e-6)

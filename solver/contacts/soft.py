@@ -78,6 +78,13 @@ class SoftContacts:
         self.E = tuple(field.E) if field is not None else (0.0, 0.0, 0.0)
         self.B = tuple(field.B) if field is not None else (0.0, 0.0, 0.0)
         self.x_from = field.E_from_x if field is not None and field.E_from_x is not None else -math.inf
+        # the damping ratio over the law's range, sampled once (laws.soft.damping_ratio)
+        rest = self.restitution
+        self.e_low = min(rest.e_min, rest.e0) if not rest.constant else rest.e0
+        self.e_high = max(rest.e0, rest.e_min)
+        samples = 1 if self.e_high <= self.e_low else 513
+        grid = np.linspace(self.e_low, self.e_high, samples)
+        self.zeta_table = np.array([laws.damping_ratio(max(e, 1e-6)) for e in grid])
         self.keys = np.zeros(0, np.int64)
         self._empty(state)
         self.rebuild(state)
@@ -159,8 +166,8 @@ class SoftContacts:
         ks.contact_forces(state.R, state.V, state.radius, state.mass, self.pi, self.pj, self.p_active,
                           self.p_damping, self.p_xi, self.p_sliding, on, wx, facing, self.w_active, self.w_damping,
                           self.w_xi, self.w_sliding, self.k_n, self.k_t, self.k_n, self.k_t,
-                          self.law.tangential_damping, rest.e0, rest.e_min, rest.v_star, self.law.friction_static,
-                          self.law.friction_dynamic, h, self.Fc, np.zeros_like(self.Fc), self.stats)
+                          self.law.tangential_damping, rest.e0, rest.e_min, rest.v_star, self.zeta_table, self.e_low,
+                          self.e_high, self.law.friction_static, self.law.friction_dynamic, h, self.Fc, np.zeros(0, np.int64), np.zeros((3, 0)), self.stats)
 
     # ------------------------------------------------------------------ the interface
     def resolve(self, state: State, A: np.ndarray, dt: float, t: float, phi: float) -> ContactImpulses:
@@ -200,16 +207,20 @@ class SoftContacts:
         R_old = np.empty_like(R)
         F_old = np.empty_like(V)
         V_pred = np.empty_like(V)
-        Jc = np.empty_like(V)
         done = 0
         while done < n:
+            # room for every contact of the list to begin in one sub-step
+            start_i = np.zeros(state.count + 2 * self.pi.size + 2, np.int64)
+            start_J = np.zeros((3, start_i.size))
             step = ks.substeps(n - done, h, R, V, state.radius, state.mass, state.inv_mass, state.charge,
                                ex, ey, ez, self.x_from, electric_on, bx, by, bz, rotate, self.pi, self.pj,
                                self.p_active, self.p_damping, self.p_xi, self.p_sliding, on, wx, facing,
                                self.w_active, self.w_damping, self.w_xi, self.w_sliding, self.k_n, self.k_t, self.k_n,
                                self.k_t, self.law.tangential_damping, rest.e0, rest.e_min, rest.v_star,
-                               self.law.friction_static, self.law.friction_dynamic, self.R_build,
-                               0.45 * self.skin, self.Fc, self.stats, V_half, R_old, F_old, V_pred, Jc)
+                               self.zeta_table, self.e_low, self.e_high, self.law.friction_static,
+                               self.law.friction_dynamic, self.R_build,
+                               0.45 * self.skin, self.Fc, self.stats, V_half, R_old, F_old, V_pred, start_i,
+                               start_J)
             done += step
             if done < n:
                 self.solve_seconds += time.perf_counter() - t0

@@ -30,7 +30,6 @@ from .integrate import boris_rotate, drift_mean
 from .jit import jit, law
 
 _restitution = law(contact_laws.restitution)
-_damping_ratio = law(laws.damping_ratio)
 _normal_force = law(laws.normal_force)
 _coulomb = law(laws.coulomb)
 _in_field_region = law(lorentz.in_field_region)
@@ -38,10 +37,21 @@ _penetration = law(wall_laws.penetration)
 
 
 @jit
-def _begin(closing, m_eff, stiffness, e0, e_min, v_star):
-    """c_n of a contact that begins with normal approach speed ``closing``."""
+def _begin(closing, m_eff, stiffness, e0, e_min, v_star, zeta_table, e_low, e_high):
+    """c_n of a contact that begins with normal approach speed ``closing``: e from the
+    restitution law, zeta from ``zeta_table`` (``laws.soft.damping_ratio`` sampled
+    uniformly over the law's range [e_low, e_high], interpolated linearly: a bisection
+    per new contact made the hot loop 1.5x slower)."""
     e = _restitution(max(closing, 0.0), e0, e_min, v_star)
-    return 2.0 * _damping_ratio(e) * math.sqrt(stiffness * m_eff)
+    n = zeta_table.size
+    if n == 1 or e_high <= e_low:
+        zeta = zeta_table[0]
+    else:
+        u = (min(max(e, e_low), e_high) - e_low) / (e_high - e_low) * (n - 1)
+        k = min(int(u), n - 2)
+        f = u - k
+        zeta = zeta_table[k] * (1.0 - f) + zeta_table[k + 1] * f
+    return 2.0 * zeta * math.sqrt(stiffness * m_eff)
 
 
 @jit
@@ -53,22 +63,20 @@ def _start_weight(overlap, closing, h):
 
 
 @jit
-def _tangential_force(k, xi, vtx, vty, vtz, nx, ny, nz, h, normal, k_t, damping_t, sliding, mu_s, mu_d):
-    """Cundall-Strack: turn xi into the tangent plane (keeping its length), add v_t h,
-    trial force -k_t xi - c_t v_t, Coulomb limit (mu_s sticking, mu_d sliding); a sliding
-    contact's xi is cut back to match. Returns the force on i (3 floats)."""
-    x0 = xi[0, k]
-    x1 = xi[1, k]
-    x2 = xi[2, k]
-    old = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+def _tangential_force(x0, x1, x2, vtx, vty, vtz, nx, ny, nz, h, normal, k_t, damping_t, sliding, mu_s, mu_d):
+    """Cundall-Strack: turn xi = (x0, x1, x2) into the tangent plane (keeping its length),
+    add v_t h, trial force -k_t xi - c_t v_t, Coulomb limit (mu_s sticking, mu_d sliding);
+    a sliding contact's xi is cut back to match. Returns (force on i (3), new xi (3),
+    sliding). Scalars only: the kernel's loop keeps everything in registers."""
+    old = x0 * x0 + x1 * x1 + x2 * x2
     if old > 0.0:
         xn = x0 * nx + x1 * ny + x2 * nz
         x0 -= xn * nx
         x1 -= xn * ny
         x2 -= xn * nz
-        new = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        new = x0 * x0 + x1 * x1 + x2 * x2
         if new > 0.0:
-            s = old / new
+            s = math.sqrt(old / new)
             x0 *= s
             x1 *= s
             x2 *= s
@@ -78,44 +86,38 @@ def _tangential_force(k, xi, vtx, vty, vtz, nx, ny, nz, h, normal, k_t, damping_
     fx = -k_t * x0 - damping_t * vtx
     fy = -k_t * x1 - damping_t * vty
     fz = -k_t * x2 - damping_t * vtz
-    mu = mu_d if sliding[k] == 1 else mu_s
-    f = math.sqrt(fx * fx + fy * fy + fz * fz)
-    if f > mu * normal:
+    mu = mu_d if sliding == 1 else mu_s
+    f2 = fx * fx + fy * fy + fz * fz
+    limit = mu * normal
+    if f2 > limit * limit:
         fx, fy, fz, _ = _coulomb(fx, fy, fz, normal, mu_d)
-        sliding[k] = 1
-        x0 = -(fx + damping_t * vtx) / k_t
-        x1 = -(fy + damping_t * vty) / k_t
-        x2 = -(fz + damping_t * vtz) / k_t
-    else:
-        sliding[k] = 0
-    xi[0, k] = x0
-    xi[1, k] = x1
-    xi[2, k] = x2
-    return fx, fy, fz
+        return (fx, fy, fz, -(fx + damping_t * vtx) / k_t, -(fy + damping_t * vty) / k_t,
+                -(fz + damping_t * vtz) / k_t, 1)
+    return fx, fy, fz, x0, x1, x2, 0
 
 
 @jit
 def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x, facing,
                    w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping,
-                   e0, e_min, v_star, mu_s, mu_d, h, Fc, Jc, stats):
+                   e0, e_min, v_star, zeta_table, e_low, e_high, mu_s, mu_d, h, Fc, start_i, start_J, stats):
     """Fc = the soft contact forces (3, N) at positions R and velocities V (the end-of-step
     velocities predicted by the caller, so that the dashpot is not a half step late);
     updates the histories (xi advanced by h).
 
     A contact that begins within the sub-step has acted only for tau = delta / c of it
     (c its closing speed), while the Verlet kicks count its first force for h/2: the
-    difference, F (tau - h/2), is added to ``Jc`` (3, N) as an impulse for the caller to
-    apply. Without it the damping force, which jumps at the first touch, makes the
+    difference, F (tau - h/2), is recorded as an impulse for the caller to apply: particle
+    ``start_i[e]`` gets ``start_J[:, e]`` (events are rare, so a short list, not an array
+    per particle). Without it the damping force, which jumps at the first touch, makes the
     restitution's error first order in h and dependent on the arrival phase.
+    Returns the number of start events.
     """
+    events = 0
     n = radius.size
     for i in range(n):
         Fc[0, i] = 0.0
         Fc[1, i] = 0.0
         Fc[2, i] = 0.0
-        Jc[0, i] = 0.0
-        Jc[1, i] = 0.0
-        Jc[2, i] = 0.0
     for k in range(pi.size):
         i = pi[k]
         j = pj[k]
@@ -140,15 +142,15 @@ def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_slid
         begins = p_active[k] == 0
         if begins:
             p_active[k] = 1
-            p_damping[k] = _begin(closing, m_eff, k_n, e0, e_min, v_star)
+            p_damping[k] = _begin(closing, m_eff, k_n, e0, e_min, v_star, zeta_table, e_low, e_high)
             p_xi[0, k] = 0.0
             p_xi[1, k] = 0.0
             p_xi[2, k] = 0.0
             p_sliding[k] = 0
         fn = _normal_force(overlap, closing, k_n, p_damping[k])
-        ft0, ft1, ft2 = _tangential_force(k, p_xi, rx - closing * nx, ry - closing * ny, rz - closing * nz,
-                                          nx, ny, nz, h, fn, k_t, tangential_damping * p_damping[k], p_sliding,
-                                          mu_s, mu_d)
+        ft0, ft1, ft2, p_xi[0, k], p_xi[1, k], p_xi[2, k], p_sliding[k] = _tangential_force(
+            p_xi[0, k], p_xi[1, k], p_xi[2, k], rx - closing * nx, ry - closing * ny, rz - closing * nz, nx, ny, nz,
+            h, fn, k_t, tangential_damping * p_damping[k], p_sliding[k], mu_s, mu_d)
         fx = -fn * nx + ft0
         fy = -fn * ny + ft1
         fz = -fn * nz + ft2
@@ -160,12 +162,16 @@ def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_slid
         Fc[2, j] -= fz
         if begins:
             late = _start_weight(overlap, closing, h)
-            Jc[0, i] += late * fx
-            Jc[1, i] += late * fy
-            Jc[2, i] += late * fz
-            Jc[0, j] -= late * fx
-            Jc[1, j] -= late * fy
-            Jc[2, j] -= late * fz
+            if events + 2 <= start_i.size:
+                start_i[events] = i
+                start_J[0, events] = late * fx
+                start_J[1, events] = late * fy
+                start_J[2, events] = late * fz
+                start_i[events + 1] = j
+                start_J[0, events + 1] = -late * fx
+                start_J[1, events + 1] = -late * fy
+                start_J[2, events + 1] = -late * fz
+                events += 2
         stats[1] = max(stats[1], overlap / min(radius[i], radius[j]))
     if wall_on:
         nx = -facing
@@ -178,32 +184,36 @@ def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_slid
             begins = w_active[i] == 0
             if begins:
                 w_active[i] = 1
-                w_damping[i] = _begin(closing, mass[i], k_n_wall, e0, e_min, v_star)
+                w_damping[i] = _begin(closing, mass[i], k_n_wall, e0, e_min, v_star, zeta_table, e_low, e_high)
                 w_xi[0, i] = 0.0
                 w_xi[1, i] = 0.0
                 w_xi[2, i] = 0.0
                 w_sliding[i] = 0
             fn = _normal_force(depth, closing, k_n_wall, w_damping[i])
-            ft0, ft1, ft2 = _tangential_force(i, w_xi, V[0, i] - closing * nx, V[1, i], V[2, i], nx, 0.0, 0.0, h,
-                                              fn, k_t_wall, tangential_damping * w_damping[i], w_sliding, mu_s,
-                                              mu_d)
+            ft0, ft1, ft2, w_xi[0, i], w_xi[1, i], w_xi[2, i], w_sliding[i] = _tangential_force(
+                w_xi[0, i], w_xi[1, i], w_xi[2, i], V[0, i] - closing * nx, V[1, i], V[2, i], nx, 0.0, 0.0, h, fn,
+                k_t_wall, tangential_damping * w_damping[i], w_sliding[i], mu_s, mu_d)
             fx = -fn * nx + ft0
             Fc[0, i] += fx
             Fc[1, i] += ft1
             Fc[2, i] += ft2
             if begins:
                 late = _start_weight(depth, closing, h)
-                Jc[0, i] += late * fx
-                Jc[1, i] += late * ft1
-                Jc[2, i] += late * ft2
+                if events < start_i.size:
+                    start_i[events] = i
+                    start_J[0, events] = late * fx
+                    start_J[1, events] = late * ft1
+                    start_J[2, events] = late * ft2
+                    events += 1
             stats[2] = max(stats[2], depth / radius[i])
+    return events
 
 
 @jit
 def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, electric_on, bx, by, bz, rotate,
              pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x, facing, w_active, w_damping, w_xi,
-             w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping, e0, e_min, v_star, mu_s, mu_d,
-             R_build, rebuild_at, Fc, stats, V_half, R_old, F_old, V_pred, Jc):
+             w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping, e0, e_min, v_star, zeta_table, e_low,
+             e_high, mu_s, mu_d, R_build, rebuild_at, Fc, stats, V_half, R_old, F_old, V_pred, start_i, start_J):
     """Advance (R, V) by up to n sub-steps: kick h/2, (rotate about B by h,) drift, fast
     forces, kick h/2. ``Fc`` holds the contact forces at the current state on entry and
     on exit. Returns the number of sub-steps done (< n when the list must be rebuilt)."""
@@ -241,26 +251,29 @@ def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, ele
                 for d in range(3):
                     V_pred[d, i] += V[d, i] - V_half[d, i]
         work = 0.0
-        contact_forces(R, V_pred, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x,
+        events = contact_forces(R, V_pred, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x,
                        facing, w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall,
-                       tangential_damping, e0, e_min, v_star, mu_s, mu_d, h, Fc, Jc, stats)
+                       tangential_damping, e0, e_min, v_star, zeta_table, e_low, e_high, mu_s, mu_d, h, Fc, start_i,
+                       start_J, stats)
         moved = 0.0
         for i in range(count):
             w = 0.5 * h * inv_mass[i]
             q = charge[i] * _in_field_region(R[0, i], x_from) if electric_on else 0.0
             for d in range(3):
                 work += 0.5 * (F_old[d, i] + Fc[d, i]) * (R[d, i] - R_old[d, i])
-            for d in range(3):
-                v_before = V[d, i] + w * Fc[d, i]
-                v_after = v_before + Jc[d, i] * inv_mass[i]
-                work += Jc[d, i] * 0.5 * (v_before + v_after)
-            V[0, i] += w * (Fc[0, i] + q * ex) + Jc[0, i] * inv_mass[i]
-            V[1, i] += w * (Fc[1, i] + q * ey) + Jc[1, i] * inv_mass[i]
-            V[2, i] += w * (Fc[2, i] + q * ez) + Jc[2, i] * inv_mass[i]
+            V[0, i] += w * (Fc[0, i] + q * ex)
+            V[1, i] += w * (Fc[1, i] + q * ey)
+            V[2, i] += w * (Fc[2, i] + q * ez)
             mx = R[0, i] - R_build[0, i]
             my = R[1, i] - R_build[1, i]
             mz = R[2, i] - R_build[2, i]
             moved = max(moved, mx * mx + my * my + mz * mz)
+        for e in range(events):
+            i = start_i[e]
+            for d in range(3):
+                v_before = V[d, i]
+                V[d, i] = v_before + start_J[d, e] * inv_mass[i]
+                work += start_J[d, e] * 0.5 * (v_before + V[d, i])
         stats[0] += work
         stats[3] += 1.0
         if moved > limit2:
