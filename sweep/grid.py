@@ -177,20 +177,20 @@ def _restitution(key: str, value: Any) -> dict:
     raise _fail(key, value, "a number (constant e) or a table {e0, e_min, v_star}")
 
 
-def _resolve(axis: str, value: Any, directions: dict) -> tuple[Any, dict]:
+def _resolve(axis: str, value: Any, directions: dict, where: str = "grid") -> tuple[Any, dict]:
     """(resolved parameter, scene overrides) of one axis value."""
     if axis == "E":
-        vec = _field_value("grid.E", value, directions["E"])
+        vec = _field_value(f"{where}.E", value, directions["E"])
         return vec, {"field.E": vec}
     if axis == "B":
-        vec = _field_value("grid.B", value, directions["B"])
+        vec = _field_value(f"{where}.B", value, directions["B"])
         return vec, {"field.B": vec}
     if axis == "restitution":
-        law = _restitution("grid.restitution", value)
+        law = _restitution(f"{where}.restitution", value)
         return law, {"contact.law": law["law"], "contact.restitution": law["e0"],
                      "contact.restitution_min": law["e_min"], "contact.v_star": law["v_star"]}
     if axis in ("seed", "replicas"):
-        raise _fail(f"grid.{axis}", value, "seeds come from sweep.replicas or sweep.seeds")
+        raise _fail(f"{where}.{axis}", value, "seeds come from sweep.replicas or sweep.seeds")
     return value, {axis: value}
 
 
@@ -311,8 +311,11 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
     for key in head:
         if key not in SWEEP_KEYS:
             raise _fail(f"sweep.{key}", head[key], "unknown key; allowed: " + ", ".join(SWEEP_KEYS))
+    for key in ("name", "description"):
+        if key in head and not isinstance(head[key], str):
+            raise _fail(f"sweep.{key}", head[key], "expected a string")
     base = head.get("base")
-    if not isinstance(base, str):
+    if not isinstance(base, str) or not base.strip():
         raise _fail("sweep.base", base, "a preset name or a scene file path")
     base_path = base
     if base_dir is not None and base and (base_dir / base).exists():
@@ -417,7 +420,7 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
     for combo in combos:
         params, scene_over = {}, {}
         for axis, value in combo.items():
-            param, over = _resolve(axis, value, directions)
+            param, over = _resolve(axis, value, directions, where)
             params[axis] = param
             scene_over.update(over)
         if wall:

@@ -120,6 +120,8 @@ class Store:
                 raise SweepError(f"results file '{self.path}' exists and is not an HDF5 file; it is left "
                                  f"as it is; choose another --out")
             exists = False  # an empty file (e.g. touched): nothing in it to keep
+        if exists:
+            self._inspect()  # read-only first: a file that is not ours is never opened for writing
         if not exists:
             self._create_new()
             self.created = True
@@ -142,6 +144,23 @@ class Store:
             self._create(self.file)
 
     # ---------------------------------------------------------------- create / resume
+    def _inspect(self) -> None:
+        """Refuse, without opening it for writing, an existing file that is not a sweep file."""
+        try:
+            with h5py.File(self.path, "r") as f:
+                fmt = f.attrs.get("format")
+                empty = len(f.keys()) == 0 and len(f.attrs) == 0
+        except OSError as exc:
+            why = " ".join(str(exc).split())
+            if "unable to lock file" in why:
+                raise SweepError(f"results file '{self.path}' is open for writing by another process; "
+                                 f"choose another --out") from None
+            raise SweepError(f"results file '{self.path}' exists but cannot be read as HDF5 (truncated or "
+                             f"damaged: {why}); it is left as it is; choose another --out") from None
+        if fmt != FORMAT and not empty:
+            raise SweepError(f"results file '{self.path}' exists and is not a sweep file; it is left as it "
+                             f"is; choose another --out")
+
     def _create_new(self) -> None:
         """Build the file under a temporary name, then rename it into place."""
         tmp = self.path.with_name(f"{self.path.name}.part-{os.getpid()}")
