@@ -18,6 +18,7 @@ NAMES = (
     "numerics",
     "cluster_rebound",
     "cluster_ensemble",
+    "liggghts",
 )
 
 
