@@ -513,16 +513,17 @@ def _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace,
         return loaded
 
     sweep, failure = _attempt("parse", rank, parse)
-    failure, _ = _agree(comm, failure)
+    failure, names = _agree(comm, failure, socket.gethostname())
     if failure:
         return refuse(failure)
+    first_on_host = names.index(names[rank])  # cleans this host's stale segments
 
     # plan: rank 0 takes the lock, opens (or creates) the file and plans the points
     lock = LockFile(out)
     opened: list[Store] = []
 
     def plan():
-        remove_stale = remove_stale_shm()
+        remove_stale = remove_stale_shm() if rank == first_on_host else []
         if rank != 0:
             return None
         if Path(out).is_dir():
