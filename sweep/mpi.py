@@ -48,7 +48,6 @@ from __future__ import annotations
 import os
 import signal
 import socket
-import stat
 import sys
 import threading
 import time
@@ -80,6 +79,7 @@ PROGRESS_IDLE_EVERY = 30.0
 STAGES = ("parse", "plan", "broadcast", "warmup", "point", "write", "finish")
 SHM_DIR = Path("/dev/shm")
 SHM_PREFIX = "mpich_shm_"
+#: a segment younger than this may belong to a job still starting (it maps it at MPI_Init)
 SHM_MIN_AGE = 60.0
 
 
@@ -159,70 +159,27 @@ def _agree(comm, failure, payload=None):
 # ---------------------------------------------------------------- stale MPICH segments
 
 
-def _links(folder: Path) -> list[str]:
-    out = []
-    for fd in folder.iterdir():
-        try:
-            out.append(os.readlink(fd))
-        except OSError:  # closed meanwhile
-            continue
-    return out
-
-
-def _shm_in_use() -> set[str]:
-    """Names under /dev/shm that a process maps or holds open (/proc/*/maps and fd).
-
-    Processes that cannot be inspected (other users', protected ones such as init) are
-    skipped: an MPI rank of this user can always be inspected, and a rank that already
-    mapped its segment keeps it even if the name is removed."""
-    names: set[str] = set()
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            maps = (proc / "maps").read_text()
-            fds = _links(proc / "fd")
-        except OSError:  # ended meanwhile, or not ours to inspect
-            continue
-        for line in maps.splitlines():
-            if "/dev/shm/" in line:
-                names.add(line.split("/dev/shm/", 1)[1].split()[0])
-        names.update(t.split("/dev/shm/", 1)[1].split()[0] for t in fds if "/dev/shm/" in t)
-    return names
-
-
 def remove_stale_shm(min_age: float = SHM_MIN_AGE) -> list[str]:
     """Remove this user's MPICH shared-memory segments that killed jobs left behind.
 
-    MPICH names them ``mpich_shm_<random>_<n>`` (no job or process id), so a segment is
-    judged stale when it belongs to this user, is older than ``min_age`` seconds (MPICH
-    maps it at start-up, within a second of creating it) and no process maps it or holds
-    it open (/proc/*/maps and fd). Other users' segments are left.
+    A segment is stale when it belongs to this user, is older than ``min_age`` seconds
+    (MPICH maps it at start-up, within a second of creating it) and no process maps it or
+    holds it open (:func:`sweep.submit.stale_mpich_segments`, which the requeue batch
+    script also runs before each ``srun``). Other users' segments are left alone.
     """
+    from .submit import stale_mpich_segments
+
+    removed = []
     try:
-        entries = [p for p in SHM_DIR.iterdir() if p.name.startswith(SHM_PREFIX)]
+        stale = stale_mpich_segments(SHM_DIR, min_age=min_age)
     except OSError:
         return []
-    now, uid = time.time(), os.getuid()
-    candidates = []
-    for path in entries:
+    for path in stale:
         try:
-            st = path.lstat()
+            path.unlink()
+            removed.append(path.name)
         except OSError:
-            continue
-        if st.st_uid == uid and stat.S_ISREG(st.st_mode) and now - st.st_mtime >= min_age:
-            candidates.append(path)
-    if not candidates:
-        return []
-    in_use = _shm_in_use()
-    removed = []
-    for path in candidates:
-        if path.name not in in_use:
-            try:
-                path.unlink()
-                removed.append(path.name)
-            except OSError:
-                pass
+            pass
     return removed
 
 

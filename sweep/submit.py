@@ -28,8 +28,10 @@ import os
 import re
 import shlex
 import shutil
+import stat
 import subprocess
 import sys
+import time
 import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
@@ -302,17 +304,29 @@ def state(path: str | Path, since: float = 0.0) -> tuple[int, int, int, str]:
     return len(latest), done, total, outcome.replace(" ", "_")
 
 
-def stale_mpich_segments(folder: str | Path = "/dev/shm", uid: int | None = None) -> list[Path]:
-    """MPICH shared-memory segments of this user that no process has mapped or open.
+def stale_mpich_segments(folder: str | Path = "/dev/shm", uid: int | None = None,
+                         min_age: float = 0.0) -> list[Path]:
+    """MPICH shared-memory segments of this user that no process has mapped or open (and,
+    with ``min_age``, unchanged for that many seconds).
 
     MPICH names a job's segment after its PMI name, which under srun is ``<jobid>.<step>``:
     a requeued job's new step 0 opens the segment that a killed rank of the previous run
-    left behind and fails in MPI_Init ("Message from rank 1 and tag 7 truncated").
+    left behind and fails in MPI_Init ("Message from rank 1 and tag 7 truncated"). Under
+    mpiexec the name carries no job or process id, hence the check of /proc/*/maps and fd
+    (processes that cannot be inspected are skipped: a rank of this user can be, and one
+    that mapped its segment keeps it even if the name is removed).
     """
     folder = Path(folder)
     uid = os.getuid() if uid is None else uid
-    candidates = [p for p in (*folder.glob("mpich_shm_*"), *folder.glob("mpich_vci_*"))
-                  if p.is_file() and p.stat().st_uid == uid]
+    now = time.time()
+    candidates = []
+    for p in (*folder.glob("mpich_shm_*"), *folder.glob("mpich_vci_*")):
+        try:
+            st = p.lstat()
+        except OSError:
+            continue
+        if stat.S_ISREG(st.st_mode) and st.st_uid == uid and now - st.st_mtime >= min_age:
+            candidates.append(p)
     if not candidates:
         return []
     in_use: set[str] = set()
