@@ -133,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     except SweepError as exc:
         print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C before the sweep installed its own handler
+        print("error: interrupted", file=sys.stderr)
+        return 130
     return 2
 
 
