@@ -15,6 +15,7 @@ import numpy as np
 
 from .fom import deposited_mask, figures_of_merit
 from .kernels import body
+from .kernels.friction import stop_steps
 from .scene import Scene
 from .state import State
 
@@ -99,21 +100,26 @@ def coarse_step_warnings(scene: Scene, state: State, stops: list, order: int, ad
     paper's impulse entry, whose error is 1/N: a stop in N steps of constant
     deceleration slides s/N too far). The warning fires where that exceeds what a
     second-order method makes with ``resolution_steps`` steps (100 / resolution_steps^2 %)
-    and recommends the step that reaches it; slides shorter than ``slide_min`` radii are
-    not judged. A gyration turn resolved by fewer than
+    and recommends the step that reaches it; a short slide needs fewer steps, as many as
+    bring its distance error below ``slide_tolerance`` radii (``kernels.friction.stop_steps``,
+    the rule of the step limits). A gyration turn resolved by fewer than
     ``resolution_steps`` steps warns too.
     """
     g = scene.integrator
     out = []
     if stops:
-        needed = math.ceil(g.resolution_steps ** (2.0 / order) - 1e-9)
-        # slides shorter than slide_min radii (the jitter of a deposit) do not shape it
-        short = [s for s in stops if s[1] < needed and s[2] >= g.slide_min]
+        long_steps = math.ceil(g.resolution_steps ** (2.0 / order) - 1e-9)
+
+        def needed(stop) -> int:
+            return int(stop_steps(stop[2], 1.0, long_steps, order, g.slide_tolerance))
+
+        short = [s for s in stops if s[1] < needed(s)]
         if short:
-            worst = min(short, key=lambda s: s[1])
-            dt_rec = worst[0] / needed
-            out.append(f"coarse step: {len(short)} friction stop(s) resolved by fewer than {needed} steps "
-                       f"(a method of order {order}; worst: a slide of {worst[0]:.3g} s in {worst[1]} steps, "
+            worst = min(short, key=lambda s: s[1] / needed(s))
+            dt_rec = worst[0] / needed(worst)
+            out.append(f"coarse step: {len(short)} friction stop(s) resolved by fewer steps than they need "
+                       f"(a method of order {order}; worst: a slide of {worst[0]:.3g} s, {worst[2]:.2g} radii, in "
+                       f"{worst[1]} steps of the {needed(worst)} it needs, "
                        f"its distance may be off by up to about {100.0 / worst[1] ** order:.2g} %); "
                        f"recommended dt_max <= {dt_rec:.3g} s")
     if scene.field is not None and any(scene.field.B) and state.count:

@@ -56,6 +56,9 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
     if hasattr(integrator, "contacts"):
         integrator.contacts = contacts  # respa steps the soft contacts in its sub-steps
     step_limit = getattr(integrator, "step_limit", None)
+    if hasattr(contacts, "long_steps"):  # the step limits judge stops by the method's order
+        contacts.order = integrator.order
+        contacts.long_steps = math.ceil(scene.integrator.resolution_steps ** (2.0 / integrator.order) - 1e-9)
     stats, stops, recorder = StepStatistics(), FrictionStops(), Recorder(scene)
     ledger = EnergyLedger(forces, scene.output.ledger_every, getattr(contacts, "stored_energy", None))
     bar = Progress(scene.duration, progress)
@@ -93,7 +96,7 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
                 impulses = contacts.resolve(state, F * state.inv_mass, dt, state.t, integrator.contact_phi)
             # 2. the attempt, 3. accept or reject
             attempt = integrator.attempt(state, F, impulses, dt, where)
-            limit = control.physical_limit(impulses.closing_rate, impulses.slide_time)
+            limit = control.physical_limit(impulses.closing_rate, impulses.slide_dt)
             if not control.verdict(dt, attempt.K, attempt.err_1, attempt.err, attempt.converged, where, limit):
                 continue
             _check_finite(attempt, where, scene.integrator.method)

@@ -53,7 +53,11 @@ def test_coarse_step_warning_fires_and_recommended_dt_passes():
     r = run("sliding", **{**free, "field.E": [1e4, 0, 0], "duration": 0.02})
     assert r.warnings and "coarse step" in r.warnings[0]
     recommended = float(r.warnings[0].rsplit("<=", 1)[1].split()[0])
-    assert recommended == pytest.approx(exact_sliding(5.0, MASS, 1e4, 0.1)["stop_time"] / 20, rel=0.2)
+    # the stop needs min(20, ceil(sqrt(s / (1e-3 a)))) steps: s = 0.01309 m = 0.262 a -> 17
+    ref = exact_sliding(5.0, MASS, 1e4, 0.1)
+    needed = min(20, math.ceil(math.sqrt(ref["distance"] / 0.05 / 1e-3)))
+    assert needed == 17
+    assert recommended == pytest.approx(ref["stop_time"] / needed, rel=0.2)
     fine = run("sliding", **{**free, "field.E": [1e4, 0, 0], "duration": 0.02,
                              "integrator.dt_max": recommended, "integrator.dt0": recommended})
     assert abs(fine.analysis["distance_error"]) < 5e-3, fine.analysis
@@ -62,13 +66,13 @@ def test_coarse_step_warning_fires_and_recommended_dt_passes():
 
 def test_step_limits_resolve_the_stop_by_themselves():
     # MODEL.md 10: the coarse-step warning turned into a limit. With the default settings
-    # the same slide takes the 20 steps the warning asked for, and is right; the limits act
+    # the same slide takes the 17 steps the warning asked for, and is right; the limits act
     # only while it slides (afterwards the step grows back to dt_max).
     r = run("sliding", **{"field.E": [1e4, 0, 0], "duration": 0.05})
     assert not r.warnings
     assert abs(r.analysis["distance_error"]) < 5e-3, r.analysis
     T = exact_sliding(5.0, MASS, 1e4, 0.1)["stop_time"]
-    assert 20 <= r.steps["accepted"] - (0.05 - T) / 2.5e-3 < 60
+    assert 17 <= r.steps["accepted"] - (0.05 - T) / 2.5e-3 < 60
     assert r.steps["dt_max"] == pytest.approx(2.5e-3)
     assert r.steps["limit_retries"] + r.steps["limited_steps"] > 0
 

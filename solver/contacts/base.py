@@ -39,7 +39,7 @@ class ContactImpulses:
     ``passes``/``capped`` the solver's passes and unconverged solves, ``stops`` the
     friction stops of the step as (slide duration in s, steps, distance in radii), ``memory`` the state
     the model keeps if the attempt is accepted (model-specific); ``closing_rate`` and
-    ``slide_time`` feed the step limits (``integrators/control.py``).
+    ``slide_dt`` feed the step limits (``integrators/control.py``).
     """
 
     J_imp: np.ndarray
@@ -53,10 +53,10 @@ class ContactImpulses:
     ci: np.ndarray | None = None
     cj: np.ndarray | None = None
     memory: object | None = None
-    #: the largest closing speed over radius of the step's contacts (1/s) and the shortest
-    #: predicted stop time of its long slides (s): what the physical step limits need
+    #: the largest closing speed over radius of the step's contacts (1/s) and the largest
+    #: step that resolves its slides' stops (s): what the physical step limits need
     closing_rate: float = 0.0
-    slide_time: float = math.inf
+    slide_dt: float = math.inf
 
     @classmethod
     def none(cls, count: int) -> ContactImpulses:

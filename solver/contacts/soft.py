@@ -82,7 +82,7 @@ class SoftContacts:
         rest = self.restitution
         self.e_low = min(rest.e_min, rest.e0) if not rest.constant else rest.e0
         self.e_high = max(rest.e0, rest.e_min)
-        samples = 1 if self.e_high <= self.e_low else 513
+        samples = 1 if self.e_high <= self.e_low else 2049
         grid = np.linspace(self.e_low, self.e_high, samples)
         self.zeta_table = np.array([laws.damping_ratio(max(e, 1e-6)) for e in grid])
         self.keys = np.zeros(0, np.int64)

@@ -91,6 +91,10 @@ class SplitImpulses:
         self.key_base = int(state.count) + 1
         self.memory = ContactMemory()
         self.solve_seconds = 0.0
+        #: the integrator's order and the steps a long friction stop needs with it (set by
+        #: the step loop; the step limits and the coarse-step warning use the same rule)
+        self.order = 2
+        self.long_steps = scene.integrator.resolution_steps
 
     @property
     def detect_seconds(self) -> float:
@@ -260,10 +264,11 @@ class SplitImpulses:
         a = np.where(cj >= 0, np.minimum(state.radius[ci], state.radius[np.maximum(cj, 0)]), state.radius[ci])
         out.stops = [(float(t + dt - prev_start[k]), int(prev_steps[k]) + 1, float(slide_distance[k] / a[k]))
                      for k in np.nonzero(stopped)[0]]
-        out.closing_rate, out.slide_time = kf.step_limit_measures(
-            ci, cj, solved.nrm, state.V, solved.closing, solved.impact, solved.pn_load, solved.mu,
-            solved.start_state, solved.mu_red, state.radius, dt, self.scene.integrator.slide_min, prev_distance,
-            t - prev_start)
+        g = self.scene.integrator
+        out.closing_rate, out.slide_dt = kf.step_limit_measures(
+            ci, cj, solved.nrm, state.V, solved.closing, solved.pn_load, solved.mu, solved.start_state,
+            solved.mu_red, state.radius, dt, prev_distance, t - prev_start, self.long_steps, self.order,
+            g.slide_tolerance)
         order = np.argsort(keys, kind="stable")
         out.memory = ContactMemory(
             keys=keys[order], approach=approach[order], sliding=new_state[order],

@@ -17,9 +17,10 @@ with a :class:`SimulationError` saying when and why.
 Physical step limits (``integrator.step_limits``, adaptive phi-rule only, MODEL.md 10):
 the controller watches only the fixed point, so on top of it an accepted attempt must
 not move a closing contact by more than ``closing_displacement`` radii relative to its
-partner (dt <= closing_displacement / max(c / a)), and a slide of at least ``slide_min``
-radii must take the steps the coarse-step warning asks for (dt <= T_stop / N, N = 20
-for second-order methods, 400 for first-order ones). An attempt past a limit is retried
+partner (dt <= closing_displacement / max(c / a)), and a friction stop must take the
+steps the coarse-step warning asks for (dt <= T_stop / N: N = 20 for second-order
+methods, 400 for first-order ones, fewer for a short slide whose distance error is then
+below ``slide_tolerance`` radii; ``kernels.friction.stop_steps``). An attempt past a limit is retried
 at the limit; after an acceptance the next step starts at most at it.
 """
 
@@ -74,18 +75,14 @@ class StepControl:
         self.limited = 0
         self.limited_steps = 0
         self.limits_on = adaptive and g.step_limits
-        #: steps a friction stop needs for the method's order (the coarse-step warning's)
-        self.stop_steps = math.ceil(g.resolution_steps ** (2.0 / order) - 1e-9)
 
-    def physical_limit(self, closing_rate: float, slide_time: float) -> float:
+    def physical_limit(self, closing_rate: float, slide_dt: float) -> float:
         """The largest step the physical limits allow for an attempt's contacts (s)."""
         if not self.limits_on:
             return math.inf
-        limit = math.inf
+        limit = slide_dt
         if closing_rate > 0.0:
-            limit = self.g.closing_displacement / closing_rate
-        if math.isfinite(slide_time):
-            limit = min(limit, slide_time / self.stop_steps)
+            limit = min(limit, self.g.closing_displacement / closing_rate)
         return max(limit, self.g.dt_min)
 
     def next_dt(self, remaining: float, limit: float = math.inf) -> float:

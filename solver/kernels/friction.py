@@ -176,18 +176,30 @@ def friction_update(ci, cj, nrm, V_start, V_plus, V_end, pn_total, pt_total, mu,
 
 
 @jit
-def step_limit_measures(ci, cj, nrm, V, closing, impact, pn_total, mu, state_start, mu_red, radius, dt, min_slide,
-                        slid, elapsed):
-    """(largest closing rate c/a (1/s) of the closing contacts, shortest predicted stop
-    time (s) of the sliding contacts whose slide is at least ``min_slide`` radii long) for
-    the impulse model's physical step limits [MODEL.md 10]. A sliding contact with slip
-    speed w and load-bearing normal impulse P over dt (``pn_total``: the load phase's; an
-    impact's impulse acts at once, not over the slide) decelerates at mu P / (mu_red dt):
-    it stops after T = w mu_red dt / (mu P), having slid w T / 2 more, on top of ``slid``
-    (m) so far: a slide is judged by its whole length and duration (``elapsed`` s so far
-    plus T), not by what is left of it (else the steps shrink without end near the stop)."""
+def stop_steps(distance, radius, long_steps, order, tolerance):
+    """Steps a friction stop of ``distance`` (m) needs: ``long_steps`` (the relative
+    accuracy of the coarse-step warning: 20 steps for order 2, 400 for order 1), or fewer
+    for a short slide, whose distance error (about distance / N^order) is within
+    ``tolerance`` radii already with N = (distance / (tolerance a))^(1/order) steps."""
+    if distance <= 0.0:
+        return 1.0
+    short = (distance / (tolerance * radius)) ** (1.0 / order)
+    return max(1.0, min(float(long_steps), math.ceil(short)))
+
+
+@jit
+def step_limit_measures(ci, cj, nrm, V, closing, pn_total, mu, state_start, mu_red, radius, dt, slid, elapsed,
+                        long_steps, order, tolerance):
+    """(largest closing rate c/a (1/s) of the closing contacts, the largest step (s) that
+    resolves every slide's stop by the steps it needs) for the impulse model's physical
+    step limits [MODEL.md 10]. A sliding contact with slip speed w and load-bearing normal
+    impulse P over dt (``pn_total``: the load phase's; an impact's impulse acts at once, not
+    over the slide) decelerates at mu P / (mu_red dt): it stops after T = w mu_red dt /
+    (mu P), having slid w T / 2 more than the ``slid`` (m) so far. A slide is judged by its
+    whole length and duration (``elapsed`` s so far plus T), not by what is left of it
+    (else the steps shrink without end near the stop), with :func:`stop_steps`."""
     rate = 0.0
-    stop = math.inf
+    limit = math.inf
     for k in range(ci.size):
         i = ci[k]
         j = cj[k]
@@ -200,6 +212,7 @@ def step_limit_measures(ci, cj, nrm, V, closing, impact, pn_total, mu, state_sta
         wx, wy, wz = _tangential(rx, ry, rz, nrm[0, k], nrm[1, k], nrm[2, k])
         w = math.sqrt(wx * wx + wy * wy + wz * wz)
         T = w * mu_red[k] * dt / (mu[k] * pn_total[k])
-        if slid[k] + 0.5 * w * T >= min_slide * a:
-            stop = min(stop, elapsed[k] + T)
-    return rate, stop
+        steps = stop_steps(slid[k] + 0.5 * w * T, a, long_steps, order, tolerance)
+        if steps > 1.0:
+            limit = min(limit, (elapsed[k] + T) / steps)
+    return rate, limit

@@ -196,9 +196,10 @@ class Integrator:
     static friction must hold), at 1e-4 s it did not.
     ``step_limits`` (adaptive-phi, MODEL.md 10): physical limits on top of the
     controller that act only where they matter: every closing contact moves at most
-    ``closing_displacement`` radii relative to its partner per step, and a slide at least
-    ``slide_min`` radii long is resolved by enough steps for the method's order (those
-    the coarse-step warning asks for); a step past a limit is retried at the limit.
+    ``closing_displacement`` radii relative to its partner per step, and a friction stop
+    is resolved by the steps the coarse-step warning asks for (for the method's order;
+    fewer for a slide so short that its distance error stays below ``slide_tolerance``
+    radii); a step past a limit is retried below it.
     Off (``false``) in the named settings ``paper-literal`` and ``no-step-limits``.
     ``resolution_steps``: a friction stop or gyration turn resolved by fewer steps
     than this triggers the coarse-step warning.
@@ -225,7 +226,7 @@ class Integrator:
     outer_dt: float = 1.0e-4
     step_limits: bool = True
     closing_displacement: float = 0.1
-    slide_min: float = 0.1
+    slide_tolerance: float = 1.0e-3
 
 
 @dataclass(frozen=True, kw_only=True)

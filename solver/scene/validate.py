@@ -114,7 +114,7 @@ def validate(scene: Scene) -> None:
     _check_range("integrator.outer_displacement", g.outer_displacement, 0.0, low_open=True)
     _check_range("integrator.outer_dt", g.outer_dt, 0.0, low_open=True)
     _check_range("integrator.closing_displacement", g.closing_displacement, 0.0, low_open=True)
-    _check_range("integrator.slide_min", g.slide_min, 0.0)
+    _check_range("integrator.slide_tolerance", g.slide_tolerance, 0.0, low_open=True)
     _check_range("integrator.phi", g.phi, 0.0, 1.0)
     _check_range("integrator.dt0", g.dt0, 0.0, low_open=True)
     _check_range("integrator.dt_max", g.dt_max, 0.0, low_open=True)

@@ -1,0 +1,276 @@
+"""The converged reference of cluster-impact and every setting judged against it
+(docs/model.md §10).
+
+The impulse model's figures of merit move with the step (rigid multiple impacts at this
+restitution have no unique limit), so the reference is a soft-contact ensemble converged
+in its contact step and its stiffness:
+
+* **Convergence.** At a stiffness k (from ``contact.max_overlap`` m at the reference
+  approach speed) and a sub-step fraction f, the ensemble means agree with (k, f/2) and
+  with (4k, f/2) (4k = max_overlap m/2) within two combined standard errors or 1 %
+  relative, whichever is larger (absolute floors 0.01 for fractions, 0.002 m for
+  lengths). The reference is the softest k for which that holds (searched from
+  ``START_OVERLAP`` down by halving m).
+* **Accuracy.** A setting is accurate for a field when its means agree with the
+  reference's within two combined standard errors or 2 % relative (same floors).
+* **Figures** (both populations, the remaining and the deposited particles): the
+  deposition fraction, the layer thickness from the wall (x_wall - mean x), the standard
+  deviations of x and of d, and mean d. Thickness, not mean x: its 2 % would be 0.12 m.
+* **Ensembles** of at least 8 seeds (RSA packings). Each is stored as JSON under the
+  cache folder with the resolved scene, its hash, the solver's source fingerprint and the
+  provenance; a later report reuses an ensemble whose scene hash and fingerprint match
+  (``python -m verify report`` with the same code reuses them).
+
+``study(quick)``: quick (CI) is 100 particles for 0.2 s at E = 1000 and 10^4; full is the
+reference scene (1000 particles, 1 s) at E = 0, 10, 100, 1000, 10^4 and B = (0, 100, 0)
+with E = 10^4.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+import solver
+from solver.provenance import provenance, source_fingerprint
+from solver.scene import load_setting
+
+SEEDS = tuple(range(1, 9))
+START_OVERLAP = 0.05
+SUBSTEP = 0.025
+MAX_HALVINGS = 3
+CONVERGED_REL = 0.01
+ACCURATE_REL = 0.02
+FLOORS = {"fraction": 0.01, "length": 0.002}
+#: (key, kind): computed for both populations
+FIGURES = (("deposition_fraction", "fraction"), ("thickness", "length"), ("std_x", "length"),
+           ("mean_d", "length"), ("std_d", "length"))
+POPULATIONS = ("all", "deposited")
+SOFT = {"contact.model": "soft", "integrator.method": "respa", "contact.approach_speed": 50.0}
+DT_MAX = 2.5e-3
+
+
+def soft(max_overlap: float, substep: float) -> dict:
+    return {**SOFT, "contact.max_overlap": max_overlap, "contact.substep_fraction": substep}
+
+
+def base_overrides(quick: bool, E: float, B: float = 0.0) -> dict:
+    """cluster-impact at field E (N/C, along x) and B (T, along y); quick: 100 particles in
+    a droplet of the same packing fraction (R = 1 (100/1000)^(1/3)), 0.2 s."""
+    out: dict = {"field.E": [E, 0.0, 0.0], "field.B": [0.0, B, 0.0]}
+    if quick:
+        r = (100 / 1000) ** (1.0 / 3.0)
+        out.update({"particles.count": 100, "particles.sphere_radius": r, "duration": 0.2, "output.d_tar": 2 * r})
+    return out
+
+
+def settings(quick: bool) -> dict[str, dict]:
+    """The settings judged against the reference (label -> overrides)."""
+    free = load_setting("no-step-limits")
+    return {
+        "paper-literal": {**load_setting("paper-literal"), "integrator.max_rejections": 200},
+        "impulse default (step limits)": {},
+        "impulse without step limits": free,
+        "impulse dt_max/4": {**free, "integrator.dt_max": DT_MAX / 4, "integrator.dt0": DT_MAX / 4},
+        "impulse dt_max/16": {**free, "integrator.dt_max": DT_MAX / 16, "integrator.dt0": DT_MAX / 16},
+        "soft 4x softer (max_overlap 4 m)": "softer4",
+        "soft 2x softer (max_overlap 2 m)": "softer2",
+    }
+
+
+# --------------------------------------------------------------------------- ensembles
+
+
+def figures(result: solver.RunResult) -> list[float]:
+    """The compared figures of one run, in the order of ``FIGURE_NAMES``."""
+    wall = result.scene.wall.x
+    out = []
+    for fom in (result.fom, result.fom_deposited):
+        for key, _ in FIGURES:
+            if key == "thickness":
+                out.append(abs(wall - fom["mean_x"]) if fom["count"] else math.nan)
+            else:
+                out.append(float(fom[key]))
+    return out
+
+
+FIGURE_NAMES = tuple(f"{pop}:{key}" for pop in POPULATIONS for key, _ in FIGURES)
+FIGURE_KINDS = tuple(kind for _ in POPULATIONS for _, kind in FIGURES)
+
+
+def _scene_hash(scene: solver.Scene) -> str:
+    return hashlib.sha256(scene.to_toml().encode()).hexdigest()[:16]
+
+
+def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) -> dict:
+    """Run (or reuse from ``cache``) one ensemble: means, standard errors, CPU seconds."""
+    scenes = [solver.load_scene("cluster-impact", {**overrides, "seed": int(s)}) for s in seeds]
+    key = hashlib.sha256("".join(_scene_hash(s) for s in scenes).encode()).hexdigest()[:20]
+    fingerprint = source_fingerprint()
+    path = None
+    if cache is not None:
+        path = Path(cache) / f"{key}.json"
+        if path.is_file():
+            stored = json.loads(path.read_text())
+            if stored.get("source_fingerprint") == fingerprint:
+                stored["reused"] = True
+                return stored
+    values, seconds, statuses = [], [], []
+    for scene in scenes:
+        t0 = time.process_time()
+        res = solver.run(scene)
+        seconds.append(time.process_time() - t0)
+        statuses.append(res.status)
+        values.append(figures(res) if res.status == "done" else [math.nan] * len(FIGURE_NAMES))
+    v = np.asarray(values, float)
+    count = np.maximum(np.sum(np.isfinite(v), axis=0), 1)
+    out = {
+        "key": key,
+        "overrides": overrides,
+        "seeds": list(seeds),
+        "figures": list(FIGURE_NAMES),
+        "values": v.tolist(),
+        "mean": np.nanmean(v, axis=0).tolist(),
+        "se": (np.nanstd(v, axis=0, ddof=1) / np.sqrt(count)).tolist(),
+        "cpu_seconds_per_run": float(np.median(seconds)),
+        "statuses": statuses,
+        "completed": sum(s == "done" for s in statuses),
+        "scene_hashes": [_scene_hash(s) for s in scenes],
+        "scene_toml_first_seed": scenes[0].to_toml(),
+        "source_fingerprint": fingerprint,
+        "provenance": provenance(),
+        "reused": False,
+    }
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, default=float))
+    if log:
+        log(f"    ensemble {key}: {out['completed']}/{len(seeds)} done, {out['cpu_seconds_per_run']:.2f} CPU s/run")
+    return out
+
+
+def compare(a: dict, ref: dict, rel: float) -> dict:
+    """Per figure: difference, allowed (max(2 combined SE, rel |ref|, floor)), score."""
+    per = {}
+    for k, name in enumerate(FIGURE_NAMES):
+        ma, mr = a["mean"][k], ref["mean"][k]
+        se = math.hypot(a["se"][k], ref["se"][k]) if math.isfinite(a["se"][k] + ref["se"][k]) else 0.0
+        allowed = max(2.0 * se, rel * abs(mr), FLOORS[FIGURE_KINDS[k]])
+        diff = ma - mr
+        per[name] = {"difference": diff, "allowed": allowed, "reference": mr, "mean": ma,
+                     "score": abs(diff) / allowed if math.isfinite(diff) else math.inf}
+    worst = max(per, key=lambda n: per[n]["score"])
+    return {"per_figure": per, "score": per[worst]["score"], "worst": worst,
+            "passed": bool(per[worst]["score"] <= 1.0)}
+
+
+# --------------------------------------------------------------------------- the study
+
+
+def reference(base: dict, cache: Path | None, log=None) -> dict:
+    """The softest converged soft-contact ensemble for one field (see the docstring)."""
+    m = START_OVERLAP
+    tried = []
+    for _ in range(MAX_HALVINGS + 1):
+        a = ensemble({**base, **soft(m, SUBSTEP)}, cache=cache, log=log)
+        b = ensemble({**base, **soft(m, SUBSTEP / 2)}, cache=cache, log=log)
+        c = ensemble({**base, **soft(m / 2, SUBSTEP / 2)}, cache=cache, log=log)
+        step = compare(a, b, CONVERGED_REL)
+        stiff = compare(a, c, CONVERGED_REL)
+        tried.append({"max_overlap": m, "substep_fraction": SUBSTEP, "substep_halved": step, "stiffness_4x": stiff,
+                      "converged": step["passed"] and stiff["passed"]})
+        if step["passed"] and stiff["passed"]:
+            return {"converged": True, "max_overlap": m, "substep_fraction": SUBSTEP, "ensemble": a, "tried": tried}
+        m /= 2
+    return {"converged": False, "max_overlap": m * 2, "substep_fraction": SUBSTEP, "ensemble": c, "tried": tried}
+
+
+def fields(quick: bool) -> list[tuple[float, float]]:
+    if quick:
+        return [(1000.0, 0.0), (1.0e4, 0.0)]
+    return [(0.0, 0.0), (10.0, 0.0), (100.0, 0.0), (1000.0, 0.0), (1.0e4, 0.0), (1.0e4, 100.0)]
+
+
+def study(quick: bool = True, cache: Path | None = None, log=print) -> dict:
+    """Reference per field, every setting's score and cost, and the cheapest accurate one."""
+    out: dict = {"quick": quick, "fields": [], "criterion": {
+        "converged": f"within max(2 combined SE, {CONVERGED_REL:.0%} relative, floors)",
+        "accurate": f"within max(2 combined SE, {ACCURATE_REL:.0%} relative, floors)",
+        "floors": FLOORS, "seeds": len(SEEDS)}}
+    labels = settings(quick)
+    for E, B in fields(quick):
+        log(f"  cluster-impact reference at E = {E:g}, B = {B:g}")
+        base = base_overrides(quick, E, B)
+        ref = reference(base, cache, log)
+        row = {"E": E, "B": B, "reference": {k: v for k, v in ref.items() if k != "ensemble"},
+               "reference_ensemble": ref["ensemble"], "settings": {}}
+        m = ref["max_overlap"]
+        for label, over in labels.items():
+            if over == "softer4":
+                over = soft(4 * m, SUBSTEP)
+            elif over == "softer2":
+                over = soft(2 * m, SUBSTEP)
+            ens = ensemble({**base, **over}, cache=cache, log=log)
+            sc = compare(ens, ref["ensemble"], ACCURATE_REL)
+            row["settings"][label] = {"score": sc["score"], "worst": sc["worst"], "accurate": sc["passed"],
+                                      "cpu_seconds_per_run": ens["cpu_seconds_per_run"],
+                                      "completed": ens["completed"], "per_figure": sc["per_figure"],
+                                      "overrides": over, "reused": ens["reused"]}
+        row["settings"]["soft reference"] = {
+            "score": 0.0, "worst": "-", "accurate": True, "completed": ref["ensemble"]["completed"],
+            "cpu_seconds_per_run": ref["ensemble"]["cpu_seconds_per_run"], "per_figure": {},
+            "overrides": soft(m, SUBSTEP), "reused": ref["ensemble"]["reused"]}
+        out["fields"].append(row)
+    out["cheapest_accurate"] = cheapest_accurate(out)
+    return out
+
+
+def cheapest_accurate(out: dict) -> dict:
+    """The cheapest setting accurate at every field (summed CPU seconds), or None."""
+    names = out["fields"][0]["settings"].keys() if out["fields"] else []
+    best, cost = None, math.inf
+    for name in names:
+        rows = [f["settings"][name] for f in out["fields"]]
+        if all(r["accurate"] for r in rows):
+            c = sum(r["cpu_seconds_per_run"] for r in rows)
+            if c < cost:
+                best, cost = name, c
+    return {"setting": best, "cpu_seconds_per_run_summed": cost if best else None}
+
+
+def chart(out: dict, path: Path) -> Path:
+    """Work-precision chart: CPU seconds per run against the worst score, per field, with
+    the accuracy line (score 1) drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(out["fields"][0]["settings"]) if out["fields"] else []
+    markers = "osD^v<>PX*h"
+    fig, ax = plt.subplots(figsize=(8.5, 5.2))
+    for k, name in enumerate(names):
+        xs = [max(f["settings"][name]["score"], 1e-3) for f in out["fields"]]
+        ys = [f["settings"][name]["cpu_seconds_per_run"] for f in out["fields"]]
+        ax.plot(xs, ys, markers[k % len(markers)], label=name, alpha=0.85, ms=7)
+    ax.axvline(1.0, color="k", lw=1, ls="--")
+    ax.text(1.05, ax.get_ylim()[0] if ax.has_data() else 1, " accurate ←|→ not", va="bottom", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("worst figure's score against the soft reference (1 = at the 2 SE / 2 % limit)")
+    ax.set_ylabel("CPU seconds per run (one core)")
+    size = "100 particles, 0.2 s" if out["quick"] else "1000 particles, 1 s"
+    fields_txt = ", ".join(f"E={f['E']:g}" + (f" B={f['B']:g}" if f["B"] else "") for f in out["fields"])
+    ax.set_title(f"cluster-impact work-precision ({size}; {fields_txt}; {out['criterion']['seeds']} seeds)",
+                 fontsize=10)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
