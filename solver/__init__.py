@@ -15,5 +15,16 @@ from .scene import Scene, SceneError, load_scene, load_setting, preset_names, sc
 
 __version__ = "0.1.0"
 
-__all__ = ["RunResult", "Scene", "SceneError", "SimulationError", "load_scene", "load_setting", "preset_names",
-           "run", "scene_from_toml", "setting_names", "__version__"]
+__all__ = [
+    "RunResult",
+    "Scene",
+    "SceneError",
+    "SimulationError",
+    "load_scene",
+    "load_setting",
+    "preset_names",
+    "run",
+    "scene_from_toml",
+    "setting_names",
+    "__version__",
+]

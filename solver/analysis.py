@@ -63,7 +63,7 @@ def _mass(scene, pid: int) -> float:
     """Mass (kg) of scene particle ``pid`` (from the scene: it may have been removed)."""
     p = scene.particles
     a = p.radii[pid] if p.radii else p.radius
-    return p.density * 4.0 / 3.0 * math.pi * a ** 3
+    return p.density * 4.0 / 3.0 * math.pi * a**3
 
 
 def _normal_force(scene) -> float:
@@ -88,9 +88,11 @@ def _sliding(result) -> dict:
     s_exact = exact.sliding_distance(t, v0, mass, _normal_force(scene), scene.contact.friction_dynamic)
     return {
         "v0": v0,
-        "distance": float(s[-1]), "distance_exact": ref["distance"],
+        "distance": float(s[-1]),
+        "distance_exact": ref["distance"],
         "distance_error": float(s[-1] / ref["distance"] - 1.0),
-        "stop_time": stop, "stop_time_exact": ref["stop_time"],
+        "stop_time": stop,
+        "stop_time_exact": ref["stop_time"],
         "stop_time_error": None if stop is None else float(stop / ref["stop_time"] - 1.0),
         "s_t_max_error": float(np.max(np.abs(s - s_exact)) / ref["distance"]),
         "max_wall_gap": float(np.max(np.abs(tr[:, 1] - tr[0, 1]))),
@@ -110,22 +112,33 @@ def _spring_pair(result) -> dict:
     v0 = float(np.linalg.norm(rel_velocity[0]))
     v_along = rel_velocity @ (rel_velocity[0] / max(v0, 1e-300))
     mass = _mass(scene, 0)
-    ref = exact.spring_pair(v0, mass, scene.spring.stiffness, _normal_force(scene),
-                            scene.contact.friction_dynamic, scene.contact.friction_static)
+    ref = exact.spring_pair(
+        v0,
+        mass,
+        scene.spring.stiffness,
+        _normal_force(scene),
+        scene.contact.friction_dynamic,
+        scene.contact.friction_static,
+    )
     stop = stop_time(t, v_along, v0)
     before = t <= min(stop if stop is not None else t[-1], ref["stop_time"])
-    u_exact = exact.spring_pair_u(t[before], v0, mass, scene.spring.stiffness, _normal_force(scene),
-                                  scene.contact.friction_dynamic)
+    u_exact = exact.spring_pair_u(
+        t[before], v0, mass, scene.spring.stiffness, _normal_force(scene), scene.contact.friction_dynamic
+    )
     u_max = float(u.max())
     # coming back means sliding back, not the creep of a stuck contact (~1e-6 of u_max)
     came_back = bool(stop is not None and u[-1] < u_max - 1e-3 * max(abs(u_max), 1e-12))
     return {
         "v0": v0,
-        "u_max": u_max, "u_max_exact": ref["u_max"], "u_max_error": float(u_max / ref["u_max"] - 1.0),
-        "stop_time": stop, "stop_time_exact": ref["stop_time"],
+        "u_max": u_max,
+        "u_max_exact": ref["u_max"],
+        "u_max_error": float(u_max / ref["u_max"] - 1.0),
+        "stop_time": stop,
+        "stop_time_exact": ref["stop_time"],
         "stop_time_error": None if stop is None else float(stop / ref["stop_time"] - 1.0),
         "u_t_max_error": float(np.max(np.abs(u[before] - u_exact)) / ref["u_max"]),
-        "comes_back_exact": ref["comes_back"], "came_back": came_back,
+        "comes_back_exact": ref["comes_back"],
+        "came_back": came_back,
     }
 
 
@@ -146,13 +159,15 @@ def _gyration(result) -> dict:
         "position_error_max": float(err.max()),
         "position_error_relative": float(err.max() / max(extent, 1e-300)),
         "final_position_error_relative": float(err[-1] / max(extent, 1e-300)),
-        "velocity_error_relative": float(np.max(np.linalg.norm(tr[:, 4:7] - v_ex, axis=1))
-                                         / max(float(np.linalg.norm(v_ex, axis=1).max()), 1e-300)),
+        "velocity_error_relative": float(
+            np.max(np.linalg.norm(tr[:, 4:7] - v_ex, axis=1))
+            / max(float(np.linalg.norm(v_ex, axis=1).max()), 1e-300)
+        ),
     }
     bn = float(np.linalg.norm(B))
     if bn > 0.0:
         b = np.asarray(B) / bn
-        v_d = np.cross(E, B) / bn ** 2
+        v_d = np.cross(E, B) / bn**2
         w = tr[:, 4:7] - v_d
         perp = w - (w @ b)[:, None] * b
         norm = np.linalg.norm(perp, axis=1)
@@ -172,8 +187,11 @@ def _head_on(result) -> dict:
     mi, mj = _mass(scene, 0), _mass(scene, 1)
     ui, uj = float(a[0, 4:7] @ n), float(b[0, 4:7] @ n)
     c = scene.contact
-    e = exact.restitution(ui - uj, c.restitution, c.restitution_min, c.v_star) if c.law == "velocity" \
+    e = (
+        exact.restitution(ui - uj, c.restitution, c.restitution_min, c.v_star)
+        if c.law == "velocity"
         else c.restitution
+    )
     ref = exact.head_on(mi, mj, ui, uj, e)
     ui2, uj2 = float(a[-1, 4:7] @ n), float(b[-1, 4:7] @ n)
     p0 = mi * a[0, 4:7] + mj * b[0, 4:7]
@@ -182,10 +200,15 @@ def _head_on(result) -> dict:
     ke1 = 0.5 * (mi * a[-1, 4:7] @ a[-1, 4:7] + mj * b[-1, 4:7] @ b[-1, 4:7])
     scale = max(abs(ui - uj), 1e-300)
     return {
-        "restitution": e, "u_i": ui2, "u_j": uj2, "u_i_exact": ref["u_i"], "u_j_exact": ref["u_j"],
+        "restitution": e,
+        "u_i": ui2,
+        "u_j": uj2,
+        "u_i_exact": ref["u_i"],
+        "u_j_exact": ref["u_j"],
         "velocity_error": max(abs(ui2 - ref["u_i"]), abs(uj2 - ref["u_j"])) / scale,
         "momentum_error": float(np.linalg.norm(p1 - p0) / max(np.linalg.norm(p0), mi * scale)),
-        "energy_loss": float(ke0 - ke1), "energy_loss_exact": ref["energy_loss"],
+        "energy_loss": float(ke0 - ke1),
+        "energy_loss_exact": ref["energy_loss"],
         "energy_loss_error": float((ke0 - ke1) - ref["energy_loss"]) / max(ke0, 1e-300),
         "collided": bool(abs(ui2 - ui) > 1e-9 * scale),
     }
@@ -207,20 +230,32 @@ def _impact(result) -> dict:
         out["rebounded"] = False
         return out
     c = scene.contact
-    e = exact.restitution(c0, c.restitution, c.restitution_min, c.v_star) if c.law == "velocity" \
+    e = (
+        exact.restitution(c0, c.restitution, c.restitution_min, c.v_star)
+        if c.law == "velocity"
         else c.restitution
+    )
     leave = float(-normal_speed[-1])
-    out.update({
-        "rebounded": True, "restitution": e, "rebound_speed": leave,
-        "rebound_ratio_error": float(leave / (e * c0) - 1.0) if e * c0 > 0 else math.nan,
-        "turning_gap": float(gap[max(k_turn - 1, 0)]) / a,
-        "tunnelled": bool(np.any(gap < -2.0 * a)),
-    })
+    out.update(
+        {
+            "rebounded": True,
+            "restitution": e,
+            "rebound_speed": leave,
+            "rebound_ratio_error": float(leave / (e * c0) - 1.0) if e * c0 > 0 else math.nan,
+            "turning_gap": float(gap[max(k_turn - 1, 0)]) / a,
+            "tunnelled": bool(np.any(gap < -2.0 * a)),
+        }
+    )
     return out
 
 
-_ANALYSES = {"sliding": _sliding, "spring-pair": _spring_pair, "gyration": _gyration,
-             "head-on": _head_on, "impact": _impact}
+_ANALYSES = {
+    "sliding": _sliding,
+    "spring-pair": _spring_pair,
+    "gyration": _gyration,
+    "head-on": _head_on,
+    "impact": _impact,
+}
 
 
 def analyse(result) -> dict:

@@ -60,11 +60,15 @@ print(time.perf_counter() - t0, 0)
 
 def _python(code: str, cache_dir: str) -> tuple[float, float, int]:
     """(process wall time, in-process time, cache misses) of a fresh interpreter."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir,
-           "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    env = {
+        **os.environ,
+        "NUMBA_CACHE_DIR": cache_dir,
+        "PYTHONPATH": str(Path(__file__).resolve().parent.parent),
+    }
     start = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         check=True, timeout=1800).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True, timeout=1800
+    ).stdout.split()
     return time.perf_counter() - start, float(out[0]), int(out[1])
 
 
@@ -88,8 +92,9 @@ def jit_cost() -> dict:
 def scene_benchmark(duration: float, overrides: dict | None = None) -> dict:
     import solver
 
-    scene = solver.load_scene("cluster-impact", {"field.E": [1000.0, 0.0, 0.0], "duration": duration,
-                                                 **(overrides or {})})
+    scene = solver.load_scene(
+        "cluster-impact", {"field.E": [1000.0, 0.0, 0.0], "duration": duration, **(overrides or {})}
+    )
     # warm the kernels of this setting (compile or load from the cache) outside the timing
     solver.run(scene.replace(**{"duration": 0.002}))
     start = time.perf_counter()
@@ -139,10 +144,19 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
     grid = np.arange(side) * gap
     x, y, z = np.meshgrid(6.0 - a * (1 - 0.002) - grid, grid - grid.mean(), grid - grid.mean(), indexing="ij")
     n = side**3
-    scene = solver.load_scene("cluster-impact", {"particles.count": n, "particles.sphere_radius": 2.0,
-                                                 "field.E": [1e4, 0, 0], "contact.model": "soft",
-                                                 "integrator.method": "respa", "contact.approach_speed": 50.0,
-                                                 "contact.max_overlap": 0.01, "contact.substep_fraction": 0.025})
+    scene = solver.load_scene(
+        "cluster-impact",
+        {
+            "particles.count": n,
+            "particles.sphere_radius": 2.0,
+            "field.E": [1e4, 0, 0],
+            "contact.model": "soft",
+            "integrator.method": "respa",
+            "contact.approach_speed": 50.0,
+            "contact.max_overlap": 0.01,
+            "contact.substep_fraction": 0.025,
+        },
+    )
     state = initial_state(scene)
     state.R = np.ascontiguousarray(np.vstack([x.ravel(), y.ravel(), z.ravel()]))
     state.V = np.zeros_like(state.R)
@@ -157,9 +171,14 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
         t0 = time.perf_counter()
         model.advance(state, R, V, 200 * model.substep)
         times.append((time.perf_counter() - t0) / (model.substeps_done - before) / n * 1e9)
-    return {"particles": n, "contacts_per_particle": contacts, "substep_s": model.substep,
-            "stiffness_n_per_m": model.k_n, "ns_per_particle_substep": float(np.median(times)),
-            "all_ns": sorted(times)}
+    return {
+        "particles": n,
+        "contacts_per_particle": contacts,
+        "substep_s": model.substep,
+        "stiffness_n_per_m": model.k_n,
+        "ns_per_particle_substep": float(np.median(times)),
+        "all_ns": sorted(times),
+    }
 
 
 def accurate_scene_benchmark(duration: float) -> dict:
@@ -217,35 +236,53 @@ def main(argv: list[str] | None = None) -> int:
     for n, row in kernels["sizes"].items():
         numpy_ns = row.get("numpy_ns_per_pair")
         numpy_txt = f"{numpy_ns:8.1f}" if isinstance(numpy_ns, float) else "  skipped"
-        print(f"  N = {n:5}: solver {row['kernel_ns_per_pair']:6.3f}   REBOUND basic "
-              f"{row['rebound_ns_per_pair']:6.3f} "
-              f"({row['rebound_ns_per_pair'] / row['kernel_ns_per_pair']:.1f}x)"
-              f"   NumPy {numpy_txt}")
+        print(
+            f"  N = {n:5}: solver {row['kernel_ns_per_pair']:6.3f}   REBOUND basic "
+            f"{row['rebound_ns_per_pair']:6.3f} "
+            f"({row['rebound_ns_per_pair'] / row['kernel_ns_per_pair']:.1f}x)"
+            f"   NumPy {numpy_txt}"
+        )
     print(f"cluster-impact, E = (1000, 0, 0), {duration:g} s simulated:")
     for label, row in (("default", default), ("paper-literal", paper)):
         if row is None:
             continue
-        print(f"  {label:13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  steps {row['accepted']} "
-              f"accepted / {row['rejected']} rejected, {row['iterations_per_attempt']:.2f} iterations "
-              f"per attempt, {row['force_evaluations']} force evaluations")
-        print(f"  {'':13s} time: kernel {row['near_field_kernel_s']:.2f} s, detection "
-              f"{row['contact_detection_s']:.2f} s, contact solve {row['contact_solve_s']:.2f} s, rest "
-              f"{row['rest_s']:.2f} s ({100 * row['outside_kernel_fraction']:.0f} % outside the kernel); "
-              f"overlap max {row['max_pair_overlap']:.3g}, final {row['final_max_pair_overlap']:.3g} radii")
+        print(
+            f"  {label:13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  steps {row['accepted']} "
+            f"accepted / {row['rejected']} rejected, {row['iterations_per_attempt']:.2f} iterations "
+            f"per attempt, {row['force_evaluations']} force evaluations"
+        )
+        print(
+            f"  {'':13s} time: kernel {row['near_field_kernel_s']:.2f} s, detection "
+            f"{row['contact_detection_s']:.2f} s, contact solve {row['contact_solve_s']:.2f} s, rest "
+            f"{row['rest_s']:.2f} s ({100 * row['outside_kernel_fraction']:.0f} % outside the kernel); "
+            f"overlap max {row['max_pair_overlap']:.3g}, final {row['final_max_pair_overlap']:.3g} radii"
+        )
     if paper is not None:
         print(f"  paper-literal / default wall time: {out['paper_over_default']:.2f}")
     if accurate is not None:
         row = accurate
-        print(f"  {'soft':13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  outer steps {row['accepted']}; "
-              f"time: kernel {row['near_field_kernel_s']:.2f} s, neighbour list {row['contact_detection_s']:.2f} s, "
-              f"contact sub-steps {row['contact_solve_s']:.2f} s, rest {row['rest_s']:.2f} s")
+        print(
+            f"  {'soft':13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  outer steps {row['accepted']}; "
+            f"time: kernel {row['near_field_kernel_s']:.2f} s, "
+            f"neighbour list {row['contact_detection_s']:.2f} s, "
+            f"contact sub-steps {row['contact_solve_s']:.2f} s, rest {row['rest_s']:.2f} s"
+        )
     if substep is not None:
-        print(f"soft contact sub-step, {substep['particles']} particles, {substep['contacts_per_particle']:.1f} "
-              f"contacts per particle: {substep['ns_per_particle_substep']:.1f} ns per particle per sub-step"
-              + (f" (LIGGGHTS, same particles, k_n and step: {liggghts:.1f} ns per particle-step, ratio "
-                 f"{liggghts / substep['ns_per_particle_substep']:.2f})" if liggghts else " (LIGGGHTS not installed)"))
-    print(f"JIT: cold compile {jit['cold_compile_s']:.1f} s; a second process with the cache warm adds "
-          f"{jit['cached_start_s']:.2f} s and compiles {jit['cached_cache_misses']} functions")
+        print(
+            f"soft contact sub-step, {substep['particles']} particles, "
+            f"{substep['contacts_per_particle']:.1f} "
+            f"contacts per particle: {substep['ns_per_particle_substep']:.1f} ns per particle per sub-step"
+            + (
+                f" (LIGGGHTS, same particles, k_n and step: {liggghts:.1f} ns per particle-step, ratio "
+                f"{liggghts / substep['ns_per_particle_substep']:.2f})"
+                if liggghts
+                else " (LIGGGHTS not installed)"
+            )
+        )
+    print(
+        f"JIT: cold compile {jit['cold_compile_s']:.1f} s; a second process with the cache warm adds "
+        f"{jit['cached_start_s']:.2f} s and compiles {jit['cached_cache_misses']} functions"
+    )
     return 0
 
 

@@ -26,15 +26,29 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run a scene (a TOML file or a preset name)")
     r.add_argument("scene", help="scene file or preset name (see 'python -m solver scenes')")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
-                   help="override a scene value, e.g. --set field.E=[1000,0,0] --set duration=0.2")
-    r.add_argument("--setting", action="append", default=[], metavar="NAME",
-                   help="apply a named setting before the --set overrides, e.g. --setting paper-literal "
-                        "(settings: solver/presets/settings)")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a scene value, e.g. --set field.E=[1000,0,0] --set duration=0.2",
+    )
+    r.add_argument(
+        "--setting",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="apply a named setting before the --set overrides, e.g. --setting paper-literal "
+        "(settings: solver/presets/settings)",
+    )
     r.add_argument("--out", help="write the run to this HDF5 file (a new file; see --force)")
-    r.add_argument("--force", action="store_true",
-                   help="replace an existing --out file (never a sweep's results file, a locked file or the "
-                        "scene file itself)")
+    r.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out file (never a sweep's results file, a locked file or the "
+        "scene file itself)",
+    )
     r.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenes", help="list the built-in presets")
@@ -58,11 +72,15 @@ def _load(source: str, overrides: list[str]):
     try:
         data = read_scene_dict(source)
     except IsADirectoryError:
-        raise SceneError(f"scene '{source}' is a directory; allowed: a scene file (TOML) or a preset name "
-                         f"(see 'python -m solver scenes')") from None
+        raise SceneError(
+            f"scene '{source}' is a directory; allowed: a scene file (TOML) or a preset name "
+            f"(see 'python -m solver scenes')"
+        ) from None
     except UnicodeDecodeError as exc:
-        raise SceneError(f"scene file '{source}': not UTF-8 text (invalid byte at offset {exc.start}); "
-                         f"allowed: a TOML scene file") from None
+        raise SceneError(
+            f"scene file '{source}': not UTF-8 text (invalid byte at offset {exc.start}); "
+            f"allowed: a TOML scene file"
+        ) from None
     except OSError as exc:
         raise SceneError(f"scene file '{source}': cannot read it ({exc.strerror or exc})") from None
     where = f"scene file '{source}'" if path.exists() else f"scene '{source}'"
@@ -71,14 +89,17 @@ def _load(source: str, overrides: list[str]):
     for item in overrides:
         key = item.split("=", 1)[0].strip()
         if "=" not in item or not key or not all(key.split(".")):
-            raise SceneError(f"--set '{item}': expected key.path=value with a non-empty dotted key, e.g. "
-                             f"field.E=[1000,0,0]")
+            raise SceneError(
+                f"--set '{item}': expected key.path=value with a non-empty dotted key, e.g. "
+                f"field.E=[1000,0,0]"
+            )
     try:
         scene = scene_from_dict(apply_overrides(data, overrides) if overrides else data)
     except SceneError as exc:
         message = str(exc)
-        raise SceneError(message if message.startswith(("scene file", "--set")) else f"{where}: {message}"
-                         ) from None
+        raise SceneError(
+            message if message.startswith(("scene file", "--set")) else f"{where}: {message}"
+        ) from None
     problem = memory_problem(particle_count(scene))  # before anything is allocated
     if problem:
         raise SceneError(f"{where}: {problem}")
@@ -116,12 +137,15 @@ def _cmd_run(args) -> int:
         try:
             io.write_result(result, target)
         except OSError as exc:
-            print(f"error: could not write the run to '{target}': {' '.join(str(exc).split())}",
-                  file=sys.stderr)
+            print(
+                f"error: could not write the run to '{target}': {' '.join(str(exc).split())}", file=sys.stderr
+            )
             return 1
         if problem:
-            print(f"error: {problem} (it changed while the run computed); the run was written to {target}",
-                  file=sys.stderr)
+            print(
+                f"error: {problem} (it changed while the run computed); the run was written to {target}",
+                file=sys.stderr,
+            )
             return 2
     if args.json:
         print(json.dumps(result.to_json()))
@@ -130,8 +154,10 @@ def _cmd_run(args) -> int:
     for line in result.warnings:
         print(f"warning: {line}", file=sys.stderr)
     if result.status == "failed":
-        print(f"error: run failed: {result.message}" + (f" (partial result in {args.out})"
-                                                         if args.out else ""), file=sys.stderr)
+        print(
+            f"error: run failed: {result.message}" + (f" (partial result in {args.out})" if args.out else ""),
+            file=sys.stderr,
+        )
         return 1
     if result.status == "timeout":
         print(f"warning: run stopped: {result.message}", file=sys.stderr)
@@ -141,25 +167,40 @@ def _cmd_run(args) -> int:
 
 def _print_summary(summary: dict) -> None:
     steps = summary["steps"]
-    print(f"scene {summary['scene']}: {summary['status']} at t = {summary['t']:.6g} s "
-          f"in {summary['wall_time_s']:.2f} s wall")
-    print(f"  steps: {steps['accepted']} accepted, {steps['rejected']} rejected, "
-          f"{steps['iterations_mean']:.2f} iterations per attempt, dt in "
-          f"[{steps['dt_min']:.3g}, {steps['dt_max']:.3g}] s")
+    print(
+        f"scene {summary['scene']}: {summary['status']} at t = {summary['t']:.6g} s "
+        f"in {summary['wall_time_s']:.2f} s wall"
+    )
+    print(
+        f"  steps: {steps['accepted']} accepted, {steps['rejected']} rejected, "
+        f"{steps['iterations_mean']:.2f} iterations per attempt, dt in "
+        f"[{steps['dt_min']:.3g}, {steps['dt_max']:.3g}] s"
+    )
     for label, key in (("remaining", "fom"), ("deposited", "fom_deposited")):
         f = summary[key]
-        print(f"  {label} ({f['count']}): deposition fraction {f['deposition_fraction']:.4g} "
-              f"(d_tar {f['d_tar']:g}), mean x {f['mean_x']}, var x {f['var_x']}, "
-              f"mean d {f['mean_d']}, var d {f['var_d']}, removed {f['removed']}")
+        print(
+            f"  {label} ({f['count']}): deposition fraction {f['deposition_fraction']:.4g} "
+            f"(d_tar {f['d_tar']:g}), mean x {f['mean_x']}, var x {f['var_x']}, "
+            f"mean d {f['mean_d']}, var d {f['var_d']}, removed {f['removed']}"
+        )
     ov = summary["overlap"]
-    print(f"  overlap: largest pair {ov['run_max_pair_overlap']:.3g}, wall penetration "
-          f"{ov['run_max_wall_penetration']:.3g} (radii, over the run)")
+    print(
+        f"  overlap: largest pair {ov['run_max_pair_overlap']:.3g}, wall penetration "
+        f"{ov['run_max_wall_penetration']:.3g} (radii, over the run)"
+    )
     led = summary["ledger"]
-    print(f"  energy ledger: drift {led['drift']:.3g} J ({led['drift_relative']:.3g} relative), "
-          f"dissipated by contacts {led['dissipated']:.4g} J")
+    print(
+        f"  energy ledger: drift {led['drift']:.3g} J ({led['drift_relative']:.3g} relative), "
+        f"dissipated by contacts {led['dissipated']:.4g} J"
+    )
     if summary.get("analysis"):
-        print("  analysis: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
-                                        for k, v in summary["analysis"].items()))
+        print(
+            "  analysis: "
+            + ", ".join(
+                f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                for k, v in summary["analysis"].items()
+            )
+        )
     if summary["message"]:
         print(f"  message: {summary['message']}")
 
@@ -184,13 +225,19 @@ def _cmd_show(args) -> int:
     except (ValueError, KeyError) as exc:
         raise ValueError(f"result file {exc}" if str(exc).startswith("'") else str(exc)) from None
     prov = data["provenance"]
-    print(f"{path}: scene '{data['scene'].name}', status {data['status']}"
-          f"{'' if data['complete'] else ' (incomplete)'}, t = {data['t']:.6g} s")
-    print(f"  written by solver {prov['package_version']} ({prov['git_commit']}), numpy {prov['numpy']}, "
-          f"numba {prov['numba']}, seed {prov['seed']}, on {prov['host']} at {prov['created']}")
-    print(f"  particles remaining: {data['final']['positions'].shape[0]}, removed: "
-          f"{data['final']['removed_ids'].size}, traces: {sorted(data['traces'])}, "
-          f"snapshots: {data['snapshots']}")
+    print(
+        f"{path}: scene '{data['scene'].name}', status {data['status']}"
+        f"{'' if data['complete'] else ' (incomplete)'}, t = {data['t']:.6g} s"
+    )
+    print(
+        f"  written by solver {prov['package_version']} ({prov['git_commit']}), numpy {prov['numpy']}, "
+        f"numba {prov['numba']}, seed {prov['seed']}, on {prov['host']} at {prov['created']}"
+    )
+    print(
+        f"  particles remaining: {data['final']['positions'].shape[0]}, removed: "
+        f"{data['final']['removed_ids'].size}, traces: {sorted(data['traces'])}, "
+        f"snapshots: {data['snapshots']}"
+    )
     _print_summary(data["summary"])
     return 0
 

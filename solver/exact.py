@@ -30,8 +30,9 @@ def sliding_distance(t: np.ndarray, v0: float, mass: float, normal_force: float,
     return v0 * t - 0.5 * decel * t * t
 
 
-def spring_pair(v0: float, mass: float, stiffness: float, normal_force: float, mu_d: float,
-                mu_s: float) -> dict[str, float]:
+def spring_pair(
+    v0: float, mass: float, stiffness: float, normal_force: float, mu_d: float, mu_s: float
+) -> dict[str, float]:
     """8.2: two spring-bound particles sliding apart at +-v0 on the wall.
 
     m u'' = -2k u - mu_d qE; W = sqrt(2k/m), c = mu_d qE/(2k):
@@ -45,12 +46,18 @@ def spring_pair(v0: float, mass: float, stiffness: float, normal_force: float, m
     else:
         stop = 0.5 * math.pi / omega
     u_max = -c + math.sqrt(c * c + mass * v0 * v0 / (2.0 * stiffness))
-    return {"omega": omega, "c": c, "stop_time": stop, "u_max": u_max,
-            "comes_back": bool(2.0 * stiffness * u_max > mu_s * normal_force)}
+    return {
+        "omega": omega,
+        "c": c,
+        "stop_time": stop,
+        "u_max": u_max,
+        "comes_back": bool(2.0 * stiffness * u_max > mu_s * normal_force),
+    }
 
 
-def spring_pair_u(t: np.ndarray, v0: float, mass: float, stiffness: float, normal_force: float,
-                  mu_d: float) -> np.ndarray:
+def spring_pair_u(
+    t: np.ndarray, v0: float, mass: float, stiffness: float, normal_force: float, mu_d: float
+) -> np.ndarray:
     omega = math.sqrt(2.0 * stiffness / mass)
     c = mu_d * normal_force / (2.0 * stiffness)
     t = np.asarray(t, float)
@@ -72,7 +79,7 @@ def gyration(t, r0, v0, q: float, mass: float, E, B) -> tuple[np.ndarray, np.nda
         return r0 + v0 * t + 0.5 * a * t * t, v0 + a * t
     b = B / bn
     omega = q * bn / mass
-    v_d = np.cross(E, B) / bn ** 2
+    v_d = np.cross(E, B) / bn**2
     w = v0 - v_d
     u0 = w - np.dot(w, b) * b
     along = np.dot(v0, b)

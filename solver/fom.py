@@ -15,8 +15,21 @@ from __future__ import annotations
 
 import numpy as np
 
-FOM_KEYS = ("count", "deposition_fraction", "mean_x", "var_x", "std_x", "mean_d", "var_d", "std_d",
-            "skew_x", "kurt_x", "skew_d", "kurt_d", "removed")
+FOM_KEYS = (
+    "count",
+    "deposition_fraction",
+    "mean_x",
+    "var_x",
+    "std_x",
+    "mean_d",
+    "var_d",
+    "std_d",
+    "skew_x",
+    "kurt_x",
+    "skew_d",
+    "kurt_d",
+    "removed",
+)
 
 
 def _moments(values: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
@@ -25,13 +38,14 @@ def _moments(values: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
     var = float((w * (values - mean) ** 2).sum())
     if var <= 0.0:
         return 0.0, 0.0
-    skew = float((w * (values - mean) ** 3).sum()) / var ** 1.5
-    kurt = float((w * (values - mean) ** 4).sum()) / var ** 2
+    skew = float((w * (values - mean) ** 3).sum()) / var**1.5
+    kurt = float((w * (values - mean) ** 4).sum()) / var**2
     return skew, kurt
 
 
-def figures_of_merit(positions: np.ndarray, masses: np.ndarray, d_tar: float, initial_count: int,
-                     removed: int) -> dict[str, float]:
+def figures_of_merit(
+    positions: np.ndarray, masses: np.ndarray, d_tar: float, initial_count: int, removed: int
+) -> dict[str, float]:
     """Figures of merit of one population; positions (n, 3) in m, masses (n,) in kg."""
     positions = np.asarray(positions, float).reshape(-1, 3)
     n = positions.shape[0]
@@ -54,8 +68,9 @@ def figures_of_merit(positions: np.ndarray, masses: np.ndarray, d_tar: float, in
     return out
 
 
-def deposited_mask(positions: np.ndarray, radii: np.ndarray, wall_x: float, facing: int,
-                   skin: float) -> np.ndarray:
+def deposited_mask(
+    positions: np.ndarray, radii: np.ndarray, wall_x: float, facing: int, skin: float
+) -> np.ndarray:
     """Particles touching the wall within the contact skin (skin as a fraction of the radius)."""
     x = np.asarray(positions, float).reshape(-1, 3)[:, 0]
     gap = (wall_x - x - radii) if facing < 0 else (x - radii - wall_x)

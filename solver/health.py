@@ -94,7 +94,7 @@ def _scene_particles(scene):
         charges = np.asarray(p.charges, float) if p.charges else np.full(1, p.charge)
         vel = np.asarray(p.velocities, float) if p.velocities else np.asarray([p.velocity], float)
         speeds = np.linalg.norm(vel, axis=1)
-    masses = p.density * 4.0 / 3.0 * math.pi * radii ** 3
+    masses = p.density * 4.0 / 3.0 * math.pi * radii**3
     return n, masses, charges, speeds
 
 
@@ -154,16 +154,22 @@ def diverged(result) -> str | None:
     if not all(math.isfinite(v) for v in m.values()):
         return f"diverged: the energy ledger is not finite {at}"
     if m["penetration"] > PENETRATION_LIMIT:
-        return (f"diverged: particles went {m['penetration']:.3g} radii into the wall (limit "
-                f"{PENETRATION_LIMIT:g}) {at}; the step is too large for the forces "
-                f"(try a smaller integrator.dt_max)")
+        return (
+            f"diverged: particles went {m['penetration']:.3g} radii into the wall (limit "
+            f"{PENETRATION_LIMIT:g}) {at}; the step is too large for the forces "
+            f"(try a smaller integrator.dt_max)"
+        )
     if m["drift"] > limit:
-        return (f"diverged: the energy ledger drifted by {m['drift']:.3g} times the energy the scene "
-                f"can supply (limit {limit:g} for '{method}') {at}; the integrator is unstable at "
-                f"this step (try a smaller dt or another method)")
+        return (
+            f"diverged: the energy ledger drifted by {m['drift']:.3g} times the energy the scene "
+            f"can supply (limit {limit:g} for '{method}') {at}; the integrator is unstable at "
+            f"this step (try a smaller dt or another method)"
+        )
     if m["kinetic"] > ENERGY_LIMIT:
-        return (f"diverged: kinetic energy {m['kinetic']:.3g} times what the scene can supply (limit "
-                f"{ENERGY_LIMIT:g}) {at}: speeds beyond the scene's energy")
+        return (
+            f"diverged: kinetic energy {m['kinetic']:.3g} times what the scene can supply (limit "
+            f"{ENERGY_LIMIT:g}) {at}: speeds beyond the scene's energy"
+        )
     return None
 
 
@@ -187,9 +193,10 @@ def available_memory() -> int:
                 limits.append(int(line.split()[1]) * 1024)
     except (OSError, ValueError, IndexError):
         pass
-    for maxf, curf in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                       ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                        "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+    for maxf, curf in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
         try:
             top = Path(maxf).read_text().strip()
             if top != "max" and int(top) < 2**60:
@@ -217,8 +224,10 @@ def memory_problem(count: int, key: str = "particles.count", available: int | No
     if need <= have:
         return None
     most = max((have - BYTES_FIXED) // BYTES_PER_PARTICLE, 0)
-    return (f"scene key '{key}' = {count}: needs about {_size(need)} of memory, {_size(have)} is "
-            f"available here; allowed: at most about {most} particles on this machine")
+    return (
+        f"scene key '{key}' = {count}: needs about {_size(need)} of memory, {_size(have)} is "
+        f"available here; allowed: at most about {most} particles on this machine"
+    )
 
 
 def _size(n: float) -> str:

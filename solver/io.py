@@ -84,8 +84,9 @@ def output_problem(path: str | Path, force: bool = False, inputs: tuple = ()) ->
             continue
     lock = Path(str(path) + ".lock")
     if lock.exists():
-        return (f"{shown} is locked by a sweep ({lock} exists); it is never replaced; allowed: another "
-                f"file name")
+        return (
+            f"{shown} is locked by a sweep ({lock} exists); it is never replaced; allowed: another file name"
+        )
     kind = file_kind(path)
     if kind == "missing":
         return None
@@ -94,8 +95,10 @@ def output_problem(path: str | Path, force: bool = False, inputs: tuple = ()) ->
     if kind == "in use":
         return f"{shown} is open for writing by another process; allowed: another file name"
     if not force:
-        return (f"{shown} exists ({_KIND_TEXT.get(kind, 'a file')}); allowed: a new file name, or --force to "
-                f"replace it")
+        return (
+            f"{shown} exists ({_KIND_TEXT.get(kind, 'a file')}); allowed: a new file name, or --force to "
+            f"replace it"
+        )
     return None
 
 
@@ -162,16 +165,24 @@ def read_result(path: str | Path) -> dict:
         raise
     except (OSError, KeyError, TypeError, json.JSONDecodeError) as exc:
         why = " ".join(str(exc).split()) or type(exc).__name__
-        raise ValueError(f"'{path}' is not a readable solver run file ({type(exc).__name__}: "
-                         f"{why[:200]})") from None
+        raise ValueError(
+            f"'{path}' is not a readable solver run file ({type(exc).__name__}: {why[:200]})"
+        ) from None
 
 
 def _read(path: Path) -> dict:
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        kind = "held open for writing by another process" if "unable to lock file" in str(exc) else (
-            "an HDF5 file that cannot be opened (truncated or damaged)" if h5py.is_hdf5(path) else "not HDF5")
+        kind = (
+            "held open for writing by another process"
+            if "unable to lock file" in str(exc)
+            else (
+                "an HDF5 file that cannot be opened (truncated or damaged)"
+                if h5py.is_hdf5(path)
+                else "not HDF5"
+            )
+        )
         raise ValueError(f"'{path}' is not a solver run file ({kind})") from None
     with f:
         if f.attrs.get("format") != RUN_FORMAT:

@@ -65,9 +65,12 @@ class StepStatistics:
             largest, _, _ = overlap_stats(impulses.ci, impulses.cj, state.R, state.radius)
             self.max_overlap = max(self.max_overlap, largest)
         if wall is not None:
-            _, deepest, _ = body.wall_penalty_energy(state.R, state.radius, wall.x, float(wall.facing), 1.0, 1.0)
-            self.max_penetration = max(self.max_penetration,
-                                       deepest / float(state.radius.min()) if state.count else 0.0)
+            _, deepest, _ = body.wall_penalty_energy(
+                state.R, state.radius, wall.x, float(wall.facing), 1.0, 1.0
+            )
+            self.max_penetration = max(
+                self.max_penetration, deepest / float(state.radius.min()) if state.count else 0.0
+            )
 
     def summary(self, iterations: int, force_evaluations: int, rejected: int) -> dict[str, Any]:
         dts = np.asarray(self.dt_history) if self.dt_history else np.zeros(1)
@@ -125,8 +128,15 @@ class EnergyLedger:
     def energy(self, state: State) -> float:
         return float(body.kinetic_energy(state.V, state.mass)) + sum(self.energies(state).values())
 
-    def book_contacts(self, state: State, R_end: np.ndarray, V_jump: np.ndarray,
-                      impulses: ContactImpulses, dt: float, force_work: float = 0.0) -> None:
+    def book_contacts(
+        self,
+        state: State,
+        R_end: np.ndarray,
+        V_jump: np.ndarray,
+        impulses: ContactImpulses,
+        dt: float,
+        force_work: float = 0.0,
+    ) -> None:
         """The contacts' work in an accepted step: the kinetic change of the jump, the
         load impulse spread over the step's displacement, and the work of contact forces
         (soft contacts: what their forces did less what their springs stored, summed over
@@ -144,8 +154,16 @@ class EnergyLedger:
         parts = self.energies(state)
         kinetic = float(body.kinetic_energy(state.V, state.mass))
         total = kinetic + sum(parts.values())
-        self.rows.append((state.t, kinetic, *(parts[c] for c in LEDGER_COLUMNS), total, self.work_contact,
-                          self.energy_removed))
+        self.rows.append(
+            (
+                state.t,
+                kinetic,
+                *(parts[c] for c in LEDGER_COLUMNS),
+                total,
+                self.work_contact,
+                self.energy_removed,
+            )
+        )
 
     def step(self, state: State, accepted: int) -> None:
         if accepted % self.every == 0:

@@ -24,8 +24,9 @@ class Progress:
         frac = min(t / self.duration, 1.0)
         eta = f"ETA {now * (1.0 - frac) / frac:.0f}s" if frac > 0.0 else "ETA -"
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] t={t:.4g}/{self.duration:g} s  steps={steps}  "
-                         f"dt={dt:.2e}  {now:.0f}s  {eta} ")
+        sys.stderr.write(
+            f"\r[{bar:<30}] t={t:.4g}/{self.duration:g} s  steps={steps}  dt={dt:.2e}  {now:.0f}s  {eta} "
+        )
         sys.stderr.flush()
         self.shown = True
 

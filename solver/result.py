@@ -53,13 +53,25 @@ class RunResult:
 
     def to_json(self) -> dict:
         """A JSON-ready summary (what ``solver run --json`` prints)."""
-        return jsonable({
-            "scene": self.scene.name, "status": self.status, "message": self.message,
-            "complete": self.complete, "t": self.t, "fom": self.fom,
-            "fom_deposited": self.fom_deposited, "steps": self.steps, "ledger": self.ledger,
-            "overlap": self.overlap, "timing": self.timing, "warnings": self.warnings,
-            "analysis": self.analysis, "wall_time_s": self.wall_time_s, "contact_model": self.contact_model,
-        })
+        return jsonable(
+            {
+                "scene": self.scene.name,
+                "status": self.status,
+                "message": self.message,
+                "complete": self.complete,
+                "t": self.t,
+                "fom": self.fom,
+                "fom_deposited": self.fom_deposited,
+                "steps": self.steps,
+                "ledger": self.ledger,
+                "overlap": self.overlap,
+                "timing": self.timing,
+                "warnings": self.warnings,
+                "analysis": self.analysis,
+                "wall_time_s": self.wall_time_s,
+                "contact_model": self.contact_model,
+            }
+        )
 
 
 def jsonable(value):
@@ -89,7 +101,8 @@ def default_d_tar(scene: Scene, state: State) -> float:
         return 2.0 * scene.particles.sphere_radius
     p0 = np.asarray(scene.particles.positions, float)
     return 2.0 * float(np.linalg.norm(p0 - p0.mean(axis=0), axis=1).max()) + float(
-        state.radius.max() if state.count else 0.0)
+        state.radius.max() if state.count else 0.0
+    )
 
 
 def coarse_step_warnings(scene: Scene, state: State, stops: list, order: int, adaptive: bool) -> list[str]:
@@ -117,18 +130,22 @@ def coarse_step_warnings(scene: Scene, state: State, stops: list, order: int, ad
         if short:
             worst = min(short, key=lambda s: s[1] / needed(s))
             dt_rec = worst[0] / needed(worst)
-            out.append(f"coarse step: {len(short)} friction stop(s) resolved by fewer steps than they need "
-                       f"(a method of order {order}; worst: a slide of {worst[0]:.3g} s, {worst[2]:.2g} radii, in "
-                       f"{worst[1]} steps of the {needed(worst)} it needs, "
-                       f"its distance may be off by up to about {100.0 / worst[1] ** order:.2g} %); "
-                       f"recommended dt_max <= {dt_rec:.3g} s")
+            out.append(
+                f"coarse step: {len(short)} friction stop(s) resolved by fewer steps than they need "
+                f"(a method of order {order}; worst: a slide of {worst[0]:.3g} s, {worst[2]:.2g} radii, in "
+                f"{worst[1]} steps of the {needed(worst)} it needs, "
+                f"its distance may be off by up to about {100.0 / worst[1] ** order:.2g} %); "
+                f"recommended dt_max <= {dt_rec:.3g} s"
+            )
     if scene.field is not None and any(scene.field.B) and state.count:
         omega = float(np.max(np.abs(state.charge) * state.inv_mass)) * float(np.linalg.norm(scene.field.B))
         dt_used = g.dt_max if adaptive else g.dt0
         if omega * dt_used > 2.0 * math.pi / g.resolution_steps:
-            out.append(f"coarse step: gyration |omega| dt = {omega * dt_used:.3g} resolves a turn by "
-                       f"{2 * math.pi / (omega * dt_used):.1f} steps; recommended dt <= "
-                       f"{2 * math.pi / (omega * g.resolution_steps):.3g} s")
+            out.append(
+                f"coarse step: gyration |omega| dt = {omega * dt_used:.3g} resolves a turn by "
+                f"{2 * math.pi / (omega * dt_used):.1f} steps; recommended dt <= "
+                f"{2 * math.pi / (omega * g.resolution_steps):.3g} s"
+            )
     return out
 
 
@@ -148,8 +165,9 @@ def populations(scene: Scene, state: State, initial_count: int, removed: int) ->
     return fom, fom_dep
 
 
-def overlap_report(scene: Scene, state: State, contacts, run_max_overlap: float, run_max_penetration: float
-                   ) -> dict:
+def overlap_report(
+    scene: Scene, state: State, contacts, run_max_overlap: float, run_max_penetration: float
+) -> dict:
     """Final and run-wide largest pair overlaps and wall penetrations (fractions of the radius)."""
     largest, mean, count = contacts.overlaps(state) if contacts is not None else (0.0, 0.0, 0)
     if contacts is not None and hasattr(contacts, "describe"):
@@ -165,9 +183,11 @@ def overlap_report(scene: Scene, state: State, contacts, run_max_overlap: float,
         deepest = mean_pen = 0.0
         a = 1.0
     return {
-        "final_max_pair_overlap": largest, "final_mean_pair_overlap": mean,
+        "final_max_pair_overlap": largest,
+        "final_mean_pair_overlap": mean,
         "final_overlapping_pairs": count,
-        "final_max_wall_penetration": deepest / a, "final_mean_wall_penetration": mean_pen / a,
+        "final_max_wall_penetration": deepest / a,
+        "final_mean_wall_penetration": mean_pen / a,
         "run_max_pair_overlap": max(run_max_overlap, largest),
         "run_max_wall_penetration": max(run_max_penetration, deepest / a),
         "units": "fractions of the particle radius",

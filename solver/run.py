@@ -38,12 +38,16 @@ __all__ = ["RunResult", "SimulationError", "run"]
 
 def _check_finite(attempt: Attempt, where: str, method: str) -> None:
     if not (body.all_finite(attempt.R) and body.all_finite(attempt.V)):
-        raise SimulationError(f"{where}: the state became NaN or infinite at dt = {attempt.dt:.4g} s (the "
-                              f"integrator '{method}' is unstable at this step)")
+        raise SimulationError(
+            f"{where}: the state became NaN or infinite at dt = {attempt.dt:.4g} s (the "
+            f"integrator '{method}' is unstable at this step)"
+        )
     speed = float(np.abs(attempt.V).max()) if attempt.V.size else 0.0
     if speed > 1e12:
-        raise SimulationError(f"{where}: a speed of {speed:.3g} m/s: the integrator '{method}' blew up at "
-                              f"dt = {attempt.dt:.4g} s")
+        raise SimulationError(
+            f"{where}: a speed of {speed:.3g} m/s: the integrator '{method}' blew up at "
+            f"dt = {attempt.dt:.4g} s"
+        )
 
 
 def run(scene: Scene, progress: bool = False) -> RunResult:
@@ -97,7 +101,9 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
             # 2. the attempt, 3. accept or reject
             attempt = integrator.attempt(state, F, impulses, dt, where)
             limit = control.physical_limit(impulses.closing_rate, impulses.slide_dt)
-            if not control.verdict(dt, attempt.K, attempt.err_1, attempt.err, attempt.converged, where, limit):
+            if not control.verdict(
+                dt, attempt.K, attempt.err_1, attempt.err, attempt.converged, where, limit
+            ):
                 continue
             _check_finite(attempt, where, scene.integrator.method)
             # 4. commit
@@ -121,9 +127,23 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
     except SimulationError as exc:
         status, message = "failed", str(exc)
     bar.close()
-    return _result(scene, state, initial_count, removed_ids, status, message, time.perf_counter() - start,
-                   stats=stats, ledger=ledger, recorder=recorder, stops=stops, contacts=contacts, forces=forces,
-                   integrator=integrator, control=control)
+    return _result(
+        scene,
+        state,
+        initial_count,
+        removed_ids,
+        status,
+        message,
+        time.perf_counter() - start,
+        stats=stats,
+        ledger=ledger,
+        recorder=recorder,
+        stops=stops,
+        contacts=contacts,
+        forces=forces,
+        integrator=integrator,
+        control=control,
+    )
 
 
 def _remove_outside(scene: Scene, state, removed_ids: list[int], ledger: EnergyLedger) -> bool:
@@ -140,23 +160,54 @@ def _remove_outside(scene: Scene, state, removed_ids: list[int], ledger: EnergyL
     return True
 
 
-def _result(scene, state, initial_count, removed_ids, status, message, wall, *, stats, ledger, recorder, stops,
-            contacts, forces, integrator, control) -> RunResult:
+def _result(
+    scene,
+    state,
+    initial_count,
+    removed_ids,
+    status,
+    message,
+    wall,
+    *,
+    stats,
+    ledger,
+    recorder,
+    stops,
+    contacts,
+    forces,
+    integrator,
+    control,
+) -> RunResult:
     fom, fom_dep = res.populations(scene, state, initial_count, len(removed_ids))
     steps = stats.summary(integrator.iterations, forces.evaluations, control.rejected)
     steps["limit_retries"] = control.limited
     steps["limited_steps"] = control.limited_steps
     result = RunResult(
-        scene=scene, status=status, message=message, t=state.t, positions=state.R.T.copy(),
-        velocities=state.V.T.copy(), radii=state.radius.copy(), masses=state.mass.copy(), ids=state.ids.copy(),
-        removed_ids=np.asarray(removed_ids, np.int64), fom=fom, fom_deposited=fom_dep, steps=steps,
+        scene=scene,
+        status=status,
+        message=message,
+        t=state.t,
+        positions=state.R.T.copy(),
+        velocities=state.V.T.copy(),
+        radii=state.radius.copy(),
+        masses=state.mass.copy(),
+        ids=state.ids.copy(),
+        removed_ids=np.asarray(removed_ids, np.int64),
+        fom=fom,
+        fom_deposited=fom_dep,
+        steps=steps,
         ledger=ledger.finish(state),
         overlap=res.overlap_report(scene, state, contacts, stats.max_overlap, stats.max_penetration),
         timing=res.timing_report(wall, forces.kernel_seconds, contacts),
         warnings=res.coarse_step_warnings(scene, state, stops.stops, integrator.order, integrator.adaptive),
-        analysis={}, wall_time_s=wall, snapshots=recorder.snapshots, traces=recorder.traces(),
-        dt_series=np.asarray(stats.dt_history), complete=status == "done",
-        contact_model=contacts.describe() if contacts is not None else {"model": "none"})
+        analysis={},
+        wall_time_s=wall,
+        snapshots=recorder.snapshots,
+        traces=recorder.traces(),
+        dt_series=np.asarray(stats.dt_history),
+        complete=status == "done",
+        contact_model=contacts.describe() if contacts is not None else {"model": "none"},
+    )
     from .health import diverged, emit_warnings  # blow-up detection [solver/health.py]
 
     reason = diverged(result) if result.status == "done" else None

@@ -72,8 +72,9 @@ def _rsa_place(candidates, radius, placed, count):
     return count
 
 
-def random_sequential_addition(count: int, radius: float, sphere_radius: float, center, seed: int,
-                               max_attempts: int) -> np.ndarray:
+def random_sequential_addition(
+    count: int, radius: float, sphere_radius: float, center, seed: int, max_attempts: int
+) -> np.ndarray:
     """``count`` non-overlapping sphere centres (count, 3) inside a sphere (fully inside).
 
     Uniform candidates in the ball of radius sphere_radius - radius, accepted when they
@@ -96,7 +97,8 @@ def random_sequential_addition(count: int, radius: float, sphere_radius: float, 
             f"scene key 'particles.count' = {count}: random sequential addition placed only "
             f"{done} spheres of radius {radius:g} in a sphere of radius {sphere_radius:g} after "
             f"{tried} attempts; allowed: fewer or smaller particles, a larger sphere_radius "
-            f"or more particles.max_attempts")
+            f"or more particles.max_attempts"
+        )
     return placed + np.asarray(center)[None, :]
 
 
@@ -116,8 +118,9 @@ def initial_state(scene: Scene) -> State:
     p = scene.particles
     if p.generator == "rsa-sphere":
         n = p.count
-        positions = random_sequential_addition(n, p.radius, p.sphere_radius, p.center, scene.seed,
-                                               p.max_attempts)
+        positions = random_sequential_addition(
+            n, p.radius, p.sphere_radius, p.center, scene.seed, p.max_attempts
+        )
         radius = np.full(n, p.radius)
         charge = np.full(n, p.charge)
         velocities = np.tile(np.asarray(p.velocity, float), (n, 1))
@@ -126,14 +129,18 @@ def initial_state(scene: Scene) -> State:
         n = positions.shape[0]
         radius = np.asarray(p.radii, float) if p.radii else np.full(n, p.radius)
         charge = np.asarray(p.charges, float) if p.charges else np.full(n, p.charge)
-        velocities = (np.asarray(p.velocities, float) if p.velocities
-                      else np.tile(np.asarray(p.velocity, float), (n, 1)))
+        velocities = (
+            np.asarray(p.velocities, float)
+            if p.velocities
+            else np.tile(np.asarray(p.velocity, float), (n, 1))
+        )
         i, j, d = _first_overlap(positions, radius)
         if i >= 0:
             raise SceneError(
                 f"scene key 'particles.positions' = particles {i} and {j}: they overlap "
-                f"(distance {d:g} < {radius[i] + radius[j]:g}); allowed: non-overlapping spheres")
-    mass = p.density * 4.0 / 3.0 * math.pi * radius ** 3
+                f"(distance {d:g} < {radius[i] + radius[j]:g}); allowed: non-overlapping spheres"
+            )
+    mass = p.density * 4.0 / 3.0 * math.pi * radius**3
     R = np.ascontiguousarray(positions.T)
     if scene.spring is not None:
         pairs = np.asarray(scene.spring.pairs, np.int64).reshape(-1, 2)
@@ -145,6 +152,15 @@ def initial_state(scene: Scene) -> State:
     else:
         si = sj = np.zeros(0, np.int64)
         rest = np.zeros(0)
-    return State(R=R, V=np.ascontiguousarray(velocities.T), radius=radius, mass=mass,
-                 inv_mass=1.0 / mass, charge=charge, ids=np.arange(n, dtype=np.int64),
-                 spring_i=si, spring_j=sj, spring_rest=rest)
+    return State(
+        R=R,
+        V=np.ascontiguousarray(velocities.T),
+        radius=radius,
+        mass=mass,
+        inv_mass=1.0 / mass,
+        charge=charge,
+        ids=np.arange(n, dtype=np.int64),
+        spring_i=si,
+        spring_j=sj,
+        spring_rest=rest,
+    )

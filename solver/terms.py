@@ -52,6 +52,7 @@ def _pair_force(scene: Scene, state: State) -> Force:
 
         def pair(R, V, mask, F):
             nf.near_field_general(R[0], R[1], R[2], a1, b1, a2, b2, F[0], F[1], F[2])
+
     return pair
 
 
@@ -68,14 +69,18 @@ def _augment_force(scene: Scene, state: State) -> Force:
 
     def augment(R, V, mask, F):
         nf.near_field_augment(R[0], R[1], R[2], radius, aa, ba, da, F[0], F[1], F[2])
+
     return augment
 
 
 def _augment_energy(scene: Scene, state: State) -> float:
     law = scene.near_field
     R = state.R
-    return float(nf.near_field_augment_energy(R[0], R[1], R[2], state.radius, law.augment_alpha,
-                                              law.augment_beta, law.augment_delta))
+    return float(
+        nf.near_field_augment_energy(
+            R[0], R[1], R[2], state.radius, law.augment_alpha, law.augment_beta, law.augment_delta
+        )
+    )
 
 
 # ------------------------------------------------------------------------ springs
@@ -86,12 +91,14 @@ def _spring_force(scene: Scene, state: State) -> Force:
 
     def spring(R, V, mask, F):
         body.spring_forces(si, sj, rest, k, R, F)
+
     return spring
 
 
 def _spring_energy(scene: Scene, state: State) -> float:
-    return float(body.spring_energy(state.spring_i, state.spring_j, state.spring_rest,
-                                    scene.spring.stiffness, state.R))
+    return float(
+        body.spring_energy(state.spring_i, state.spring_j, state.spring_rest, scene.spring.stiffness, state.R)
+    )
 
 
 # ------------------------------------------------------------------------ fields
@@ -111,6 +118,7 @@ def _electric_force(scene: Scene, state: State) -> Force:
 
     def electric(R, V, mask, F):
         body.electric_force(charge, mask, ex, ey, ez, F)
+
     return electric
 
 
@@ -125,6 +133,7 @@ def _magnetic_force(scene: Scene, state: State) -> Force:
 
     def magnetic(R, V, mask, F):
         body.magnetic_force(charge, V, bx, by, bz, F)
+
     return magnetic
 
 
@@ -138,13 +147,17 @@ def _penalty_force(scene: Scene, state: State) -> Force:
 
     def penalty(R, V, mask, F):
         body.wall_penalty(R, radius, wx, facing, stiff, expo, F)
+
     return penalty
 
 
 def _penalty_energy(scene: Scene, state: State) -> float:
     w = scene.wall
-    return float(body.wall_penalty_energy(state.R, state.radius, w.x, float(w.facing), w.penalty_stiffness,
-                                          w.penalty_exponent)[0])
+    return float(
+        body.wall_penalty_energy(
+            state.R, state.radius, w.x, float(w.facing), w.penalty_stiffness, w.penalty_exponent
+        )[0]
+    )
 
 
 def _soft(scene: Scene) -> bool:
@@ -153,16 +166,36 @@ def _soft(scene: Scene) -> bool:
 
 TERMS: tuple[Term, ...] = (
     Term("near_field", lambda s: s.near_field is not None, _pair_force, _pair_energy, "near_field"),
-    Term("near_field_augment", lambda s: s.near_field is not None and s.near_field.augment_alpha != 0.0,
-         _augment_force, _augment_energy, "near_field"),
-    Term("spring", lambda s: s.spring is not None and bool(s.spring.pairs), _spring_force, _spring_energy,
-         "spring"),
-    Term("electric", lambda s: s.field is not None and any(s.field.E), _electric_force, _electric_energy,
-         "field"),
+    Term(
+        "near_field_augment",
+        lambda s: s.near_field is not None and s.near_field.augment_alpha != 0.0,
+        _augment_force,
+        _augment_energy,
+        "near_field",
+    ),
+    Term(
+        "spring",
+        lambda s: s.spring is not None and bool(s.spring.pairs),
+        _spring_force,
+        _spring_energy,
+        "spring",
+    ),
+    Term(
+        "electric",
+        lambda s: s.field is not None and any(s.field.E),
+        _electric_force,
+        _electric_energy,
+        "field",
+    ),
     Term("magnetic", lambda s: s.field is not None and any(s.field.B), _magnetic_force),
     # the penalty is the impulse model's backstop; a soft wall contact needs none
-    Term("wall_penalty", lambda s: s.wall is not None and s.wall.penalty_stiffness > 0.0 and not _soft(s),
-         _penalty_force, _penalty_energy, "contact"),
+    Term(
+        "wall_penalty",
+        lambda s: s.wall is not None and s.wall.penalty_stiffness > 0.0 and not _soft(s),
+        _penalty_force,
+        _penalty_energy,
+        "contact",
+    ),
     Term("wall_contact", lambda s: s.wall is not None and s.contact is not None and s.contact.wall),
     Term("particle_contact", lambda s: s.contact is not None and s.contact.particles),
 )

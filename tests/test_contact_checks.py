@@ -40,8 +40,7 @@ def test_sliding_converges_to_analytic_stop_with_default_steps():
 @pytest.mark.parametrize("E, v0", [(100.0, 1.0), (1000.0, 1.0), (100.0, 5.0)])
 def test_sliding_other_fields_and_speeds(E, v0):
     duration = 1.2 * exact_sliding(v0, MASS, E, 0.1)["stop_time"] + 0.01
-    r = run("sliding", **{"field.E": [E, 0, 0], "particles.velocities": [[0, v0, 0]],
-                          "duration": duration})
+    r = run("sliding", **{"field.E": [E, 0, 0], "particles.velocities": [[0, v0, 0]], "duration": duration})
     assert abs(r.analysis["distance_error"]) < 5e-3, r.analysis
 
 
@@ -58,8 +57,16 @@ def test_coarse_step_warning_fires_and_recommended_dt_passes():
     needed = min(20, math.ceil(math.sqrt(ref["distance"] / 0.05 / 1e-3)))
     assert needed == 17
     assert recommended == pytest.approx(ref["stop_time"] / needed, rel=0.2)
-    fine = run("sliding", **{**free, "field.E": [1e4, 0, 0], "duration": 0.02,
-                             "integrator.dt_max": recommended, "integrator.dt0": recommended})
+    fine = run(
+        "sliding",
+        **{
+            **free,
+            "field.E": [1e4, 0, 0],
+            "duration": 0.02,
+            "integrator.dt_max": recommended,
+            "integrator.dt0": recommended,
+        },
+    )
     assert abs(fine.analysis["distance_error"]) < 5e-3, fine.analysis
     assert not fine.warnings
 
@@ -83,7 +90,6 @@ def test_step_limits_bound_the_closing_displacement_at_an_impact():
     # controller alone takes steps of 2.5e-3 s.
     # (far from the wall no contact is a candidate and the step is the controller's)
     r = run("wall-impact")
-    t = r.traces[0][:, 0]
     x = r.traces[0][:, 1]
     v = r.traces[0][:, 4]
     gap_end = 6.0 - x[1:] - 0.05
@@ -113,7 +119,9 @@ def test_coarse_step_warning_knows_the_order_of_the_method(method, phi):
     assert len(r.warnings) == 1 and "order 1" in r.warnings[0]
     assert _stated_error(r.warnings[0]) == pytest.approx(err, rel=0.2)
     recommended = float(r.warnings[0].rsplit("<=", 1)[1].split()[0])
-    fine = run("sliding", **{"integrator.method": method, "integrator.phi": phi, "integrator.dt0": recommended})
+    fine = run(
+        "sliding", **{"integrator.method": method, "integrator.phi": phi, "integrator.dt0": recommended}
+    )
     assert abs(fine.analysis["distance_error"]) < 3e-3
     # the trapezoidal rule at the same step is second order: no warning, and it is right
     trapezoid = run("sliding", **{"integrator.method": "fixed-phi", "integrator.dt0": 1e-3})
@@ -127,8 +135,9 @@ def test_spring_pair_static_test_at_a_stop_within_the_step(mu_s, comes_back):
     # spring pulls each with 2 k u_max = 119.4 N against the static limit mu_s q E: with
     # mu_s = 0.10 (100 N) they come back, with 0.14 (140 N) they stay. The stop falls inside
     # a step; the static test must be made there (it used to see the overshoot and let go).
-    r = run("spring-pair", **{"contact.friction_dynamic": 0.05, "contact.friction_static": mu_s,
-                              "duration": 0.15})
+    r = run(
+        "spring-pair", **{"contact.friction_dynamic": 0.05, "contact.friction_static": mu_s, "duration": 0.15}
+    )
     a, b = r.traces[0], r.traces[1]
     u = 0.5 * (np.linalg.norm(b[:, 1:4] - a[:, 1:4], axis=1) - 0.5)
     assert u.max() == pytest.approx(0.11935, rel=5e-3)
@@ -164,8 +173,15 @@ def test_wall_impact_at_fixed_steps_and_arrival_phases(dt, phase):
     # Start so that the particle reaches the wall at a chosen fraction of a step:
     # contact distance 6 - 0.05 = 5.95, travel (10 + phase) steps at 50 m/s.
     x0 = 5.95 - 50.0 * dt * (10.0 + phase)
-    r = run("wall-impact", **{"integrator.method": "fixed-phi", "integrator.dt0": dt,
-                              "particles.positions": [[x0, 0, 0]], "duration": 30 * dt})
+    r = run(
+        "wall-impact",
+        **{
+            "integrator.method": "fixed-phi",
+            "integrator.dt0": dt,
+            "particles.positions": [[x0, 0, 0]],
+            "duration": 30 * dt,
+        },
+    )
     a = r.analysis
     assert r.status == "done", r.message
     assert not a["tunnelled"]
@@ -179,10 +195,17 @@ def test_wall_impact_at_fixed_steps_and_arrival_phases(dt, phase):
 def test_paper_literal_impulse_entry_penetrates_at_large_steps():
     # The paper's eq. 4.2 moves the jump only by phi dt J/m: at dt = 0.0025 the particle
     # keeps going into the wall; the literal contact rule detects only after touching.
-    r = run("wall-impact", **{"integrator.method": "fixed-phi", "integrator.dt0": 2.5e-3,
-                              "integrator.impulse_entry": "paper", "contact.rule": "paper",
-                              "particles.positions": [[5.95 - 50 * 2.5e-3 * 10.5, 0, 0]],
-                              "duration": 0.075})
+    r = run(
+        "wall-impact",
+        **{
+            "integrator.method": "fixed-phi",
+            "integrator.dt0": 2.5e-3,
+            "integrator.impulse_entry": "paper",
+            "contact.rule": "paper",
+            "particles.positions": [[5.95 - 50 * 2.5e-3 * 10.5, 0, 0]],
+            "duration": 0.075,
+        },
+    )
     # the penalty then has to stop it: it penetrates deeply, or the fixed point diverges
     assert r.status == "failed" or r.analysis["max_penetration"] > 0.05
     if r.status == "failed":
@@ -196,8 +219,9 @@ def test_kinetic_until_stop_not_sticking_early():
     # At E = 10^4 with a fine step the contact must keep sliding against mu_d until the
     # speed is gone: testing against mu_s each step would stick it at ~mu_s qE dt / m.
     dt = 2.5e-4
-    r = run("sliding", **{"field.E": [1e4, 0, 0], "duration": 0.02, "integrator.dt0": dt,
-                          "integrator.dt_max": dt})
+    r = run(
+        "sliding", **{"field.E": [1e4, 0, 0], "duration": 0.02, "integrator.dt0": dt, "integrator.dt_max": dt}
+    )
     assert abs(r.analysis["distance_error"]) < 5e-3
     assert abs(r.analysis["stop_time_error"]) < 5e-3
 

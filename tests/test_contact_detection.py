@@ -55,8 +55,9 @@ def brute_pairs(R, V, A, radius, dt, skin):
         margin = (amag[i] + amag[j]) * dt * dt
     else:
         margin = np.zeros(i.size)
-    reach = (np.maximum(np.maximum(c, c + push * dt), 0.0) * dt
-             + skin * np.minimum(radius[i], radius[j]) + margin)
+    reach = (
+        np.maximum(np.maximum(c, c + push * dt), 0.0) * dt + skin * np.minimum(radius[i], radius[j]) + margin
+    )
     hit = gap <= reach
     return set(zip(i[hit].tolist(), j[hit].tolist(), strict=True)), reach - gap
 
@@ -87,8 +88,7 @@ def assert_matches_brute_force(R, V, A, radius, dt, skin, cell=None, clear=True)
     if clear:
         assert np.abs(slack).min() > 1e-9, "configuration has a pair on the threshold"
     got, _ = kernel_pairs(R, V, A, radius, dt, skin, cell)
-    assert got == expected, (f"missing {sorted(expected - got)[:10]}, "
-                             f"extra {sorted(got - expected)[:10]}")
+    assert got == expected, f"missing {sorted(expected - got)[:10]}, extra {sorted(got - expected)[:10]}"
     return expected
 
 
@@ -213,8 +213,13 @@ def fcc_cluster(cells, a):
     """Face-centred cubic lattice of touching spheres of radius a (12 neighbours at 2a)."""
     lat = 2.0 * math.sqrt(2.0) * a  # cube edge: face diagonal lat sqrt(2) / 2 = 2a
     basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
-    pts = [(np.array([i, j, k]) + b) * lat
-           for i in range(cells) for j in range(cells) for k in range(cells) for b in basis]
+    pts = [
+        (np.array([i, j, k]) + b) * lat
+        for i in range(cells)
+        for j in range(cells)
+        for k in range(cells)
+        for b in basis
+    ]
     return np.ascontiguousarray(np.array(pts).T) - 1.3
 
 
@@ -387,8 +392,22 @@ def test_contact_geometry_by_hand():
     np.testing.assert_allclose(mu_red, [4.0 / 3.0, 5.0], rtol=1e-14)
     # the same particle against a wall facing +1 at x = 4 (particles above, n = -x):
     # gap = 7 - 1.5 - 4 = 1.5, c = -3, push = +4
-    contact_geometry(ci[1:], cj[1:], R, V, A, radius, inv_mass, 4.0, 1.0, nrm[:, :1], gap[:1],
-                     closing[:1], push[:1], mu_red[:1])
+    contact_geometry(
+        ci[1:],
+        cj[1:],
+        R,
+        V,
+        A,
+        radius,
+        inv_mass,
+        4.0,
+        1.0,
+        nrm[:, :1],
+        gap[:1],
+        closing[:1],
+        push[:1],
+        mu_red[:1],
+    )
     assert nrm[:, 0].tolist() == [-1.0, 0.0, 0.0]
     assert (gap[0], closing[0], push[0], mu_red[0]) == pytest.approx((1.5, -3.0, 4.0, 5.0), rel=1e-14)
 

@@ -32,16 +32,31 @@ def solve(ci, cj, nrm, target, mu, inv_mass, U, pn=None, pt=None, max_passes=20_
     pn = np.zeros(m) if pn is None else pn
     pt = np.zeros((3, m)) if pt is None else pt
     passes, converged = sequential_impulses(
-        np.asarray(ci, np.int64), np.asarray(cj, np.int64), np.ascontiguousarray(nrm, np.float64),
-        np.asarray(target, np.float64), np.asarray(mu, np.float64), inv_mass, U, pn, pt,
-        max_passes, tolerance, 1.0, 0.0)
+        np.asarray(ci, np.int64),
+        np.asarray(cj, np.int64),
+        np.ascontiguousarray(nrm, np.float64),
+        np.asarray(target, np.float64),
+        np.asarray(mu, np.float64),
+        inv_mass,
+        U,
+        pn,
+        pt,
+        max_passes,
+        tolerance,
+        1.0,
+        0.0,
+    )
     assert converged, f"no convergence in {passes} passes"
     return pn, pt, passes
 
 
 def closing_speeds(ci, cj, nrm, U):
-    return np.array([(U[:, i] - (U[:, j] if j >= 0 else 0.0)) @ nrm[:, k]
-                     for k, (i, j) in enumerate(zip(ci, cj, strict=True))])
+    return np.array(
+        [
+            (U[:, i] - (U[:, j] if j >= 0 else 0.0)) @ nrm[:, k]
+            for k, (i, j) in enumerate(zip(ci, cj, strict=True))
+        ]
+    )
 
 
 # ---------------------------------------------------------------- (a) a stack on the wall
@@ -62,11 +77,14 @@ def stack(u0, u1, mass, tangential0=(0.0, 0.0), tangential1=(0.0, 0.0)):
     return ci, cj, nrm, U, inv_mass
 
 
-@pytest.mark.parametrize("u0, u1, t_wall, t_pair", [
-    (0.0, 1.0, 0.0, 0.0),      # upper sphere falls on a resting lower one
-    (1.0, 1.0, 0.0, 0.0),      # both pressed by the same smooth push (v = -g dt)
-    (0.3, 1.0, 0.1, -0.05),    # speculative wall target, separating bias in the pair
-])
+@pytest.mark.parametrize(
+    "u0, u1, t_wall, t_pair",
+    [
+        (0.0, 1.0, 0.0, 0.0),  # upper sphere falls on a resting lower one
+        (1.0, 1.0, 0.0, 0.0),  # both pressed by the same smooth push (v = -g dt)
+        (0.3, 1.0, 0.1, -0.05),  # speculative wall target, separating bias in the pair
+    ],
+)
 def test_stack_on_wall_normal_impulses(u0, u1, t_wall, t_pair):
     """Normal impulses of a two-sphere stack in closed form.
 
@@ -103,8 +121,9 @@ def test_stack_single_pass_is_not_enough():
     ci, cj, nrm, U, inv_mass = stack(0.0, 1.0, m)
     pn = np.zeros(2)
     pt = np.zeros((3, 2))
-    passes, converged = sequential_impulses(ci, cj, nrm, np.zeros(2), np.zeros(2), inv_mass, U, pn, pt,
-                                            1, 1e-15, 1.0, 0.0)
+    passes, converged = sequential_impulses(
+        ci, cj, nrm, np.zeros(2), np.zeros(2), inv_mass, U, pn, pt, 1, 1e-15, 1.0, 0.0
+    )
     assert (passes, converged) == (1, False)
     np.testing.assert_allclose(pn, [0.0, 0.5 * m], rtol=REL)
     np.testing.assert_allclose(U[0], [-0.5, -0.5], rtol=REL)
@@ -306,7 +325,8 @@ def test_converged_cluster_meets_the_contact_conditions(seed):
     slipping = edge & (np.linalg.norm(r_t, axis=0) > 1e-6)
     assert slipping.sum() > 3
     cos = (pt[:, slipping] * r_t[:, slipping]).sum(axis=0) / (
-        t[slipping] * np.linalg.norm(r_t[:, slipping], axis=0))
+        t[slipping] * np.linalg.norm(r_t[:, slipping], axis=0)
+    )
     np.testing.assert_allclose(cos, -1.0, atol=1e-9)
 
 
@@ -354,21 +374,42 @@ def head_on(u_i, u_j, m_i, m_j, e0=E0, e_min=E_MIN, v_star=V_STAR):
     contact_geometry(ci, cj, R, V, A, radius, inv_mass, 0.0, -1.0, nrm, gap, closing, push, mu_red)
     dt = 1e-3
     target, impact, e_used = np.empty(1), np.empty(1, np.bool_), np.empty(1)
-    contact_targets(ci, cj, radius, gap, closing, push, np.zeros(1), dt, 0.01 * dt, 1e-3, 1e-3, 0.2,
-                    e0, e_min, v_star, target, impact, e_used)
+    contact_targets(
+        ci,
+        cj,
+        radius,
+        gap,
+        closing,
+        push,
+        np.zeros(1),
+        dt,
+        0.01 * dt,
+        1e-3,
+        1e-3,
+        0.2,
+        e0,
+        e_min,
+        v_star,
+        target,
+        impact,
+        e_used,
+    )
     U = V.copy()
     pn, pt, _ = solve(ci, cj, nrm, target, [0.5], inv_mass, U)
     return n_hat, t_hat, U, pn, pt, target, impact, e_used
 
 
-@pytest.mark.parametrize("u_i, u_j, m_i, m_j, e", [
-    # dv = |u_j - u_i| = 3: e = max(0.5 (1 - 3/10), 0.2) = 0.35
-    (2.0, -1.0, 1.0, 3.0, 0.35),
-    # dv = 1: e = 0.5 * 0.9 = 0.45; both move the same way, i catches up with j
-    (4.0, 3.0, 2.0, 0.5, 0.45),
-    # dv = 8 > 6 m/s: e = max(0.5 * 0.2, 0.2) = e_min = 0.2
-    (5.0, -3.0, 1.5, 1.5, 0.2),
-])
+@pytest.mark.parametrize(
+    "u_i, u_j, m_i, m_j, e",
+    [
+        # dv = |u_j - u_i| = 3: e = max(0.5 (1 - 3/10), 0.2) = 0.35
+        (2.0, -1.0, 1.0, 3.0, 0.35),
+        # dv = 1: e = 0.5 * 0.9 = 0.45; both move the same way, i catches up with j
+        (4.0, 3.0, 2.0, 0.5, 0.45),
+        # dv = 8 > 6 m/s: e = max(0.5 * 0.2, 0.2) = e_min = 0.2
+        (5.0, -3.0, 1.5, 1.5, 0.2),
+    ],
+)
 def test_head_on_impact_restitution(u_i, u_j, m_i, m_j, e):
     """u_j' - u_i' = -e (u_j - u_i) with the restitution law's e [docs/model.md §3].
 

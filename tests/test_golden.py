@@ -22,10 +22,14 @@ from tests.golden import record
 GOLDEN = record.load(record.GOLDEN)
 BEFORE = record.load(record.BEFORE)
 
-_STOP = ("a kinetic slide that reverses within a step is located there and the static test applied "
-         "from the stop on (issue 8)")
-_LIMITS = ("the impulse model's physical step limits, on by default (closing displacement per step, friction "
-           "stops resolved by enough steps; issue 9)")
+_STOP = (
+    "a kinetic slide that reverses within a step is located there and the static test applied "
+    "from the stop on (issue 8)"
+)
+_LIMITS = (
+    "the impulse model's physical step limits, on by default (closing displacement per step, friction "
+    "stops resolved by enough steps; issue 9)"
+)
 #: row -> the fix that changed it on purpose since golden-before.npz
 INTENDED_CHANGES: dict[str, str] = {
     "gyration-boris": "Boris: one rotation per step between two half kicks, the standard pusher (issue 8)",
@@ -40,9 +44,11 @@ INTENDED_CHANGES: dict[str, str] = {
     "head-on": _LIMITS,
     "sliding": _LIMITS,
     "wall-impact": _LIMITS,
-    "cluster200-paper-literal": ("the cell list is sized for the detection kernel's margin 2 A_max dt^2 (a pair two "
-                                 "cells apart could be missed; found by the brute-force check): candidates come "
-                                 "in another order, and the paper's one-pass sum changes in the last bits"),
+    "cluster200-paper-literal": (
+        "the cell list is sized for the detection kernel's margin 2 A_max dt^2 (a pair two "
+        "cells apart could be missed; found by the brute-force check): candidates come "
+        "in another order, and the paper's one-pass sum changes in the last bits"
+    ),
 }
 
 
@@ -50,8 +56,13 @@ def _close(a: np.ndarray, b: np.ndarray) -> bool:
     if a.shape != b.shape or a.dtype.kind != b.dtype.kind:
         return False
     if a.dtype.kind in "fc":
-        return bool(np.all((a == b) | (np.abs(a - b) <= 1e-12 * np.maximum(np.abs(a), np.abs(b)))
-                           | (np.isnan(a) & np.isnan(b))))
+        return bool(
+            np.all(
+                (a == b)
+                | (np.abs(a - b) <= 1e-12 * np.maximum(np.abs(a), np.abs(b)))
+                | (np.isnan(a) & np.isnan(b))
+            )
+        )
     return bool(np.array_equal(a, b))
 
 
@@ -62,7 +73,9 @@ def _differing(now: dict, frozen: dict) -> list[str]:
 @pytest.mark.parametrize("case", sorted(record.CASES))
 def test_golden_record(case):
     now = record.snapshot(record.run_case(case))
-    assert not _differing(now, GOLDEN[case]), f"{case}: {_differing(now, GOLDEN[case])} differ from golden.npz"
+    assert not _differing(now, GOLDEN[case]), (
+        f"{case}: {_differing(now, GOLDEN[case])} differ from golden.npz"
+    )
     before = _differing(now, BEFORE[case])
     if case in INTENDED_CHANGES:
         assert before, f"{case}: listed as changed by '{INTENDED_CHANGES[case]}' but equal to the old record"

@@ -21,8 +21,17 @@ def run(name, **overrides):
 
 def pure_gyration(method, dt, steps, **extra):
     """One charge in B = (0, 0, 100) T, E = 0, v0 = (5, 0, 0): |v_perp| = 5 exactly."""
-    return run("gyration", **{"field.E": [0, 0, 0], "integrator.method": method, "integrator.dt0": dt,
-                              "integrator.dt_max": dt, "duration": steps * dt, **extra})
+    return run(
+        "gyration",
+        **{
+            "field.E": [0, 0, 0],
+            "integrator.method": method,
+            "integrator.dt0": dt,
+            "integrator.dt_max": dt,
+            "duration": steps * dt,
+            **extra,
+        },
+    )
 
 
 # ---------------------------------------------------------------- 8.4 head-on
@@ -66,8 +75,16 @@ def test_momentum_conserved_by_many_contacts():
     rng = np.random.default_rng(3)
     grid = np.array([[i, j, k] for i in range(3) for j in range(3) for k in range(3)], float) * 0.12
     vel = rng.normal(scale=3.0, size=grid.shape)
-    r = run("head-on", **{"particles.positions": grid.tolist(), "particles.velocities": vel.tolist(),
-                          "duration": 0.2, "analysis": "none", "output.trace": []})
+    r = run(
+        "head-on",
+        **{
+            "particles.positions": grid.tolist(),
+            "particles.velocities": vel.tolist(),
+            "duration": 0.2,
+            "analysis": "none",
+            "output.trace": [],
+        },
+    )
     assert r.steps["impacts"] >= 3
     p0 = MASS * vel.sum(axis=0)
     p1 = (r.masses[:, None] * r.velocities).sum(axis=0)
@@ -167,8 +184,9 @@ def test_gyration_3d_against_closed_form(method):
 def test_gyration_error_is_second_order():
     errors = []
     for dt in (4e-4, 2e-4):
-        r = run("gyration", **{"integrator.method": "fixed-phi", "integrator.dt0": dt,
-                               "integrator.tol": 1e-14})
+        r = run(
+            "gyration", **{"integrator.method": "fixed-phi", "integrator.dt0": dt, "integrator.tol": 1e-14}
+        )
         errors.append(r.analysis["position_error_max"])
     assert math.log2(errors[0] / errors[1]) == pytest.approx(2.0, abs=0.15)
 
@@ -184,13 +202,25 @@ def test_coarse_gyration_step_is_warned():
 def cluster(dt, method="fixed-phi", **extra):
     # 27 spheres far apart (no contacts, no wall, no field edge): near field and uniform E, B
     grid = np.array([[i, j, k] for i in range(3) for j in range(3) for k in range(3)], float) * 0.6
-    return run("head-on", **{"particles.positions": grid.tolist(),
-                             "particles.velocities": np.zeros_like(grid).tolist(),
-                             "near_field.alpha1": 0.5, "near_field.alpha2": 0.25,
-                             "field.E": [10.0, 0, 0], "field.B": [0, 0, 2.0],
-                             "integrator.method": method, "integrator.dt0": dt, "integrator.tol": 1e-14,
-                             "duration": 0.2, "analysis": "none", "output.trace": [],
-                             "output.ledger_every": 1, **extra})
+    return run(
+        "head-on",
+        **{
+            "particles.positions": grid.tolist(),
+            "particles.velocities": np.zeros_like(grid).tolist(),
+            "near_field.alpha1": 0.5,
+            "near_field.alpha2": 0.25,
+            "field.E": [10.0, 0, 0],
+            "field.B": [0, 0, 2.0],
+            "integrator.method": method,
+            "integrator.dt0": dt,
+            "integrator.tol": 1e-14,
+            "duration": 0.2,
+            "analysis": "none",
+            "output.trace": [],
+            "output.ledger_every": 1,
+            **extra,
+        },
+    )
 
 
 def test_energy_ledger_balances_on_contact_free_cluster_at_second_order():
@@ -232,8 +262,16 @@ def test_step_budget_stops_with_timeout_and_keeps_state():
 
 
 def test_particles_leaving_the_window_are_removed_and_counted():
-    r = run("sliding", **{"particles.velocities": [[0, 300, 0]], "contact.friction_dynamic": 0.0,
-                          "contact.friction_static": 0.0, "duration": 0.03, "analysis": "none"})
+    r = run(
+        "sliding",
+        **{
+            "particles.velocities": [[0, 300, 0]],
+            "contact.friction_dynamic": 0.0,
+            "contact.friction_static": 0.0,
+            "duration": 0.03,
+            "analysis": "none",
+        },
+    )
     assert r.fom["removed"] == 1 and r.fom["count"] == 0 and list(r.removed_ids) == [0]
 
 
@@ -261,7 +299,8 @@ def test_second_process_compiles_nothing():
     )
     env = {**__import__("os").environ, "PYTHONPATH": str(ROOT)}
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, env=env, timeout=300)
-    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env, timeout=300
+    )
     misses, hits = map(int, out.stdout.split())
     assert misses == 0 and hits > 10

@@ -88,7 +88,9 @@ def test_lorentz_kernels_are_the_law():
     body.field_mask(R, 5.0, out)
     assert out.tolist() == [lorentz.in_field_region(x, 5.0) for x in R[0]]
     total = body.electric_energy(R, charge, *E, 5.0)
-    assert total == pytest.approx(sum(lorentz.electric_potential(charge[i], *R[:, i], *E, 5.0) for i in range(n)))
+    assert total == pytest.approx(
+        sum(lorentz.electric_potential(charge[i], *R[:, i], *E, 5.0) for i in range(n))
+    )
 
 
 def test_wall_kernels_are_the_law():
@@ -103,8 +105,22 @@ def test_wall_kernels_are_the_law():
     gap = np.empty(4)
     nrm, closing, push, mu_red = np.empty((3, 4)), np.empty(4), np.empty(4), np.empty(4)
     ci, cj = np.arange(4), np.full(4, -1)
-    detection.contact_geometry(ci, cj, R, np.zeros((3, 4)), np.zeros((3, 4)), radius, np.ones(4), 6.0, -1.0,
-                               nrm, gap, closing, push, mu_red)
+    detection.contact_geometry(
+        ci,
+        cj,
+        R,
+        np.zeros((3, 4)),
+        np.zeros((3, 4)),
+        radius,
+        np.ones(4),
+        6.0,
+        -1.0,
+        nrm,
+        gap,
+        closing,
+        push,
+        mu_red,
+    )
     # fastmath may reassociate (6 - x) - a into 6 - (x + a): equal to round-off
     np.testing.assert_allclose(gap, [wall.wall_gap(xi, 0.05, 6.0, -1.0) for xi in x], rtol=0, atol=1e-15)
 
@@ -115,8 +131,26 @@ def test_contact_targets_use_the_restitution_and_bounce_laws():
     ci, cj = np.array([0]), np.array([-1])
     target, impact, e_used = np.empty(1), np.empty(1, np.bool_), np.empty(1)
     dt = 1e-3
-    impulses.contact_targets(ci, cj, np.array([0.05]), np.array([0.0]), np.array([20.0]), np.array([100.0]),
-                             np.zeros(1), dt, 0.01 * dt, 1e-3, 1e-3, 0.2, 0.5, 0.2, 10.0, target, impact, e_used)
+    impulses.contact_targets(
+        ci,
+        cj,
+        np.array([0.05]),
+        np.array([0.0]),
+        np.array([20.0]),
+        np.array([100.0]),
+        np.zeros(1),
+        dt,
+        0.01 * dt,
+        1e-3,
+        1e-3,
+        0.2,
+        0.5,
+        0.2,
+        10.0,
+        target,
+        impact,
+        e_used,
+    )
     e = contact.restitution(20.0, 0.5, 0.2, 10.0)
     assert e_used[0] == e == 0.2
     assert target[0] == pytest.approx(-contact.bounce_speed(20.0, 100.0, e, dt, 0.01 * dt), rel=1e-15)
@@ -128,10 +162,26 @@ def test_friction_kernel_uses_the_stick_test():
     for mu_s, state in ((0.2, 0), (0.1, 1)):
         mu, out = np.empty(1), np.empty(1, np.int8)
         A = np.array([[10.0], [1.5], [0.0]])
-        friction.friction_coefficients(np.array([0]), np.array([-1]), np.array([[1.0], [0.0], [0.0]]),
-                                       np.zeros((3, 1)), A, np.array([1.0]), np.zeros(1), np.zeros(1),
-                                       np.array([10.0]), np.zeros(1, np.bool_), np.full(1, -1, np.int8),
-                                       np.array([0.05]), 1e-3, 1e-3, mu_s, 0.05, mu, out)
+        friction.friction_coefficients(
+            np.array([0]),
+            np.array([-1]),
+            np.array([[1.0], [0.0], [0.0]]),
+            np.zeros((3, 1)),
+            A,
+            np.array([1.0]),
+            np.zeros(1),
+            np.zeros(1),
+            np.array([10.0]),
+            np.zeros(1, np.bool_),
+            np.full(1, -1, np.int8),
+            np.array([0.05]),
+            1e-3,
+            1e-3,
+            mu_s,
+            0.05,
+            mu,
+            out,
+        )
         assert out[0] == state == (0 if contact.sticks(1.5e-3, 10e-3, mu_s) else 1)
         assert mu[0] == (mu_s if state == 0 else 0.05)
     assert math.isclose(law(contact.cone_limit)(3.0, 4.0, 0.0, 2.5)[0], 1.5)

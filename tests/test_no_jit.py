@@ -43,8 +43,9 @@ print(json.dumps(out))
 
 def _run(disable: bool) -> dict:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_DISABLE_JIT": "1" if disable else "0"}
-    out = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, env=env, check=True,
-                         timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", CODE], capture_output=True, text=True, env=env, check=True, timeout=600
+    )
     return json.loads(out.stdout)
 
 

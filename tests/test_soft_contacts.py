@@ -76,8 +76,15 @@ def test_head_on_restitution_is_the_law_at_the_approach_speed(v):
     # 50 m/s -> e_min = 0.2. Sub-steps of t_c/160: the start correction makes the error
     # second order (t_c/40: 2e-3), here within 1e-3.
     e = restitution(2 * v, 0.5, 0.2, 10.0)
-    r = run("head-on", **{"particles.velocities": [[v, 0, 0], [-v, 0, 0]], "contact.approach_speed": 2 * v,
-                          "duration": 0.3 / v + 0.01, "contact.substep_fraction": 1 / 160})
+    r = run(
+        "head-on",
+        **{
+            "particles.velocities": [[v, 0, 0], [-v, 0, 0]],
+            "contact.approach_speed": 2 * v,
+            "duration": 0.3 / v + 0.01,
+            "contact.substep_fraction": 1 / 160,
+        },
+    )
     u_i, u_j = r.velocities[:, 0]
     assert (u_j - u_i) / (2 * v) == pytest.approx(e, rel=1e-3)
     assert abs(u_i + u_j) < 1e-12 * v  # momentum: equal masses, equal and opposite
@@ -92,9 +99,17 @@ def test_head_on_restitution_is_the_law_at_the_approach_speed(v):
 def test_restitution_error_is_second_order_in_the_substep():
     errors = []
     for fraction in (1 / 40, 1 / 80):
-        r = run("head-on", **{"particles.velocities": [[10, 0, 0], [-10, 0, 0]], "contact.approach_speed": 20.0,
-                              "duration": 0.04, "contact.substep_fraction": fraction, "contact.law": "constant",
-                              "contact.restitution": 0.2})
+        r = run(
+            "head-on",
+            **{
+                "particles.velocities": [[10, 0, 0], [-10, 0, 0]],
+                "contact.approach_speed": 20.0,
+                "duration": 0.04,
+                "contact.substep_fraction": fraction,
+                "contact.law": "constant",
+                "contact.restitution": 0.2,
+            },
+        )
         errors.append(abs(r.velocities[1, 0] / 10 - 0.2))
     assert math.log2(errors[0] / errors[1]) > 1.6
 
@@ -137,9 +152,17 @@ def test_tangential_pull_below_and_above_the_static_limit(pull, slides):
     # it slides with acceleration (250 - 100) / m along the pull.
     k = soft.stiffness_for_overlap(MASS / 2, 5.0, 0.01 * 0.05)
     x0 = 6.0 - 0.05 + 1000.0 / k
-    r = run("sliding", **{"field.E": [1000.0, pull, 0.0], "particles.velocities": [[0, 0, 0]],
-                          "particles.positions": [[x0, 0, 0]], "contact.approach_speed": 5.0, "duration": 0.05,
-                          "analysis": "none"})
+    r = run(
+        "sliding",
+        **{
+            "field.E": [1000.0, pull, 0.0],
+            "particles.velocities": [[0, 0, 0]],
+            "particles.positions": [[x0, 0, 0]],
+            "contact.approach_speed": 5.0,
+            "duration": 0.05,
+            "analysis": "none",
+        },
+    )
     assert r.contact_model["stiffness_n_per_m"] == pytest.approx(k, rel=1e-12)
     y = r.traces[0][:, 2]
     if slides:
@@ -181,8 +204,16 @@ def test_three_stacked_spheres_rest_at_their_load_over_the_stiffness():
 
 def test_momentum_conserved_to_round_off_in_a_colliding_cluster():
     # 40 spheres, no wall, no field, no near field: only pair contacts, equal and opposite
-    scene = solver.load_scene("cluster-impact", {**SOFT, "particles.count": 40, "particles.sphere_radius": 0.3,
-                                                 "duration": 0.02, "contact.approach_speed": 5.0})
+    scene = solver.load_scene(
+        "cluster-impact",
+        {
+            **SOFT,
+            "particles.count": 40,
+            "particles.sphere_radius": 0.3,
+            "duration": 0.02,
+            "contact.approach_speed": 5.0,
+        },
+    )
     data = scene.to_dict()
     for key in ("wall", "field", "near_field"):
         data.pop(key)
@@ -190,8 +221,12 @@ def test_momentum_conserved_to_round_off_in_a_colliding_cluster():
     from solver.state import initial_state
 
     pos = initial_state(scene).R.T
-    data["particles"] = {"generator": "list", "positions": pos.tolist(), "radius": 0.05,
-                         "velocities": rng.normal(scale=3.0, size=pos.shape).tolist()}
+    data["particles"] = {
+        "generator": "list",
+        "positions": pos.tolist(),
+        "radius": 0.05,
+        "velocities": rng.normal(scale=3.0, size=pos.shape).tolist(),
+    }
     scene = solver.scene.scene_from_dict(data)
     r = solver.run(scene)
     v0 = np.asarray(scene.particles.velocities)
@@ -206,9 +241,17 @@ def test_momentum_conserved_to_round_off_in_a_colliding_cluster():
 def test_ledger_books_dashpot_and_friction_work_in_a_deposit():
     # a small droplet at E = 1000 hitting the wall: the work of the contact forces (dashpot,
     # friction, springs) is booked, so total energy + dissipated work stays constant
-    r = run("cluster-impact", **{"particles.count": 60, "particles.sphere_radius": 0.35, "duration": 0.15,
-                                 "contact.approach_speed": 50.0, "contact.max_overlap": 0.05,
-                                 "particles.center": [5.5, 0, 0]})
+    r = run(
+        "cluster-impact",
+        **{
+            "particles.count": 60,
+            "particles.sphere_radius": 0.35,
+            "duration": 0.15,
+            "contact.approach_speed": 50.0,
+            "contact.max_overlap": 0.05,
+            "particles.center": [5.5, 0, 0],
+        },
+    )
     assert r.status == "done", r.message
     assert r.ledger["dissipated"] > 0.5 * r.ledger["initial_total"] * 0  # something was dissipated
     assert r.ledger["dissipated"] > 1e3

@@ -36,16 +36,17 @@ class CandidateFinder:
             self._pi = np.zeros(2 * found, np.int64)
             self._pj = np.zeros(2 * found, np.int64)
 
-    def candidates(self, state: State, V: np.ndarray, A: np.ndarray, dt: float, skin: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+    def candidates(
+        self, state: State, V: np.ndarray, A: np.ndarray, dt: float, skin: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Pairs (j >= 0) and wall contacts (j = -1) whose gap may close within dt at
         velocities V (3, N) and accelerations A (3, N). ``skin`` (fraction of the radius)
         is added to the reach; a negative value asks for pairs that would overlap by more."""
         t0 = time.perf_counter()
         parts_i, parts_j = [], []
         if self.pairs_on and state.count > 1:
-            speed = float(np.sqrt((V ** 2).sum(axis=0)).max())
-            accel = float(np.sqrt((A ** 2).sum(axis=0)).max())
+            speed = float(np.sqrt((V**2).sum(axis=0)).max())
+            accel = float(np.sqrt((A**2).sum(axis=0)).max())
             a_max = float(state.radius.max())
             # the kernel's reach: closing 2 (v_max + a_max dt) dt, the skin, and with a skin its
             # margin (|A_i| + |A_j|) dt^2 <= 2 a_max dt^2; a cell at least that wide sees every pair
@@ -72,8 +73,9 @@ class CandidateFinder:
         if not self.pairs_on or state.count < 2:
             return 0.0, 0.0, 0
         zeros = np.zeros_like(state.V)
-        found = self._pair_search(state.R, zeros, zeros, state.radius, 0.0, 0.0,
-                                  2.0 * float(state.radius.max()) * 1.01)
+        found = self._pair_search(
+            state.R, zeros, zeros, state.radius, 0.0, 0.0, 2.0 * float(state.radius.max()) * 1.01
+        )
         largest, mean, count = kd.overlap_stats(self._pi[:found], self._pj[:found], state.R, state.radius)
         return float(largest), float(mean), int(count)
 
@@ -100,7 +102,20 @@ def geometry(state: State, A: np.ndarray, ci: np.ndarray, cj: np.ndarray, wall):
     closing = np.empty(m)
     push = np.empty(m)
     mu_red = np.empty(m)
-    kd.contact_geometry(ci, cj, state.R, state.V, A, state.radius, state.inv_mass,
-                        wall.x if wall is not None else 0.0, float(wall.facing) if wall is not None else -1.0,
-                        nrm, gap, closing, push, mu_red)
+    kd.contact_geometry(
+        ci,
+        cj,
+        state.R,
+        state.V,
+        A,
+        state.radius,
+        state.inv_mass,
+        wall.x if wall is not None else 0.0,
+        float(wall.facing) if wall is not None else -1.0,
+        nrm,
+        gap,
+        closing,
+        push,
+        mu_red,
+    )
     return nrm, gap, closing, push, mu_red

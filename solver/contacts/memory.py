@@ -18,8 +18,8 @@ from ..state import State
 class ContactMemory:
     """Per remembered contact (sorted by key): the frozen approach speed (m/s, 0 if
     none), the friction state (1 sliding, 0 stuck, -1 unloaded), when its slide began
-    (s), how many steps it has lasted and how far it has slipped (m), and its load impulses (N s) with the step
-    they were computed for (``dt``), for warm starts."""
+    (s), how many steps it has lasted and how far it has slipped (m), and its load
+    impulses (N s) with the step they were computed for (``dt``), for warm starts."""
 
     keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     approach: np.ndarray = field(default_factory=lambda: np.zeros(0))

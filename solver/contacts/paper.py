@@ -28,8 +28,9 @@ class PaperImpulses:
         self.scene = scene
         self.law = scene.contact
         self.restitution = scene.contact.restitution_law
-        self.finder = CandidateFinder(scene.contact.particles,
-                                      scene.wall if scene.wall is not None and scene.contact.wall else None)
+        self.finder = CandidateFinder(
+            scene.contact.particles, scene.wall if scene.wall is not None and scene.contact.wall else None
+        )
         self.solve_seconds = 0.0
 
     @property
@@ -57,9 +58,26 @@ class PaperImpulses:
         if ci.size:
             law, rest = self.law, self.restitution
             nrm, gap, closing, push, mu_red = geometry(state, A, ci, cj, self.scene.wall)
-            ki.paper_impulses(ci, cj, nrm, gap, closing, push, mu_red, state.R, state.V, A, state.inv_mass,
-                              law.gamma * dt, rest.e0, rest.e_min, rest.v_star, law.friction_static,
-                              law.friction_dynamic, out.J_imp)
+            ki.paper_impulses(
+                ci,
+                cj,
+                nrm,
+                gap,
+                closing,
+                push,
+                mu_red,
+                state.R,
+                state.V,
+                A,
+                state.inv_mass,
+                law.gamma * dt,
+                rest.e0,
+                rest.e_min,
+                rest.v_star,
+                law.friction_static,
+                law.friction_dynamic,
+                out.J_imp,
+            )
             out.impacts = int(np.count_nonzero((gap <= 0.0) & (closing > 0.0)))
             out.passes = 1
         self.solve_seconds += time.perf_counter() - t0

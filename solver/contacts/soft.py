@@ -41,7 +41,7 @@ def reference_stiffness(scene: Scene) -> tuple[float, float, float]:
     c = scene.contact
     p = scene.particles
     a = min(p.radii) if p.radii else p.radius
-    m = p.density * 4.0 / 3.0 * math.pi * a ** 3
+    m = p.density * 4.0 / 3.0 * math.pi * a**3
     m_eff = 0.5 * m
     v_ref = c.approach_speed
     if v_ref <= 0.0:
@@ -119,8 +119,17 @@ class SoftContacts:
             while True:
                 out_i = np.zeros(capacity, np.int64)
                 out_j = np.zeros(capacity, np.int64)
-                found = kd.find_pair_candidates(state.R, zeros, zeros, state.radius, 0.0, self.skin / a_min,
-                                                2.0 * a_max + self.skin * a_max / a_min, out_i, out_j)
+                found = kd.find_pair_candidates(
+                    state.R,
+                    zeros,
+                    zeros,
+                    state.radius,
+                    0.0,
+                    self.skin / a_min,
+                    2.0 * a_max + self.skin * a_max / a_min,
+                    out_i,
+                    out_j,
+                )
                 if found <= capacity:
                     break
                 capacity = 2 * found
@@ -163,11 +172,43 @@ class SoftContacts:
     def _forces(self, state: State, h: float) -> None:
         rest = self.restitution
         on, wx, facing = self._wall_args()
-        ks.contact_forces(state.R, state.V, state.radius, state.mass, self.pi, self.pj, self.p_active,
-                          self.p_damping, self.p_xi, self.p_sliding, on, wx, facing, self.w_active, self.w_damping,
-                          self.w_xi, self.w_sliding, self.k_n, self.k_t, self.k_n, self.k_t,
-                          self.law.tangential_damping, rest.e0, rest.e_min, rest.v_star, self.zeta_table, self.e_low,
-                          self.e_high, self.law.friction_static, self.law.friction_dynamic, h, self.Fc, np.zeros(0, np.int64), np.zeros((3, 0)), self.stats)
+        ks.contact_forces(
+            state.R,
+            state.V,
+            state.radius,
+            state.mass,
+            self.pi,
+            self.pj,
+            self.p_active,
+            self.p_damping,
+            self.p_xi,
+            self.p_sliding,
+            on,
+            wx,
+            facing,
+            self.w_active,
+            self.w_damping,
+            self.w_xi,
+            self.w_sliding,
+            self.k_n,
+            self.k_t,
+            self.k_n,
+            self.k_t,
+            self.law.tangential_damping,
+            rest.e0,
+            rest.e_min,
+            rest.v_star,
+            self.zeta_table,
+            self.e_low,
+            self.e_high,
+            self.law.friction_static,
+            self.law.friction_dynamic,
+            h,
+            self.Fc,
+            np.zeros(0, np.int64),
+            np.zeros((3, 0)),
+            self.stats,
+        )
 
     # ------------------------------------------------------------------ the interface
     def resolve(self, state: State, A: np.ndarray, dt: float, t: float, phi: float) -> ContactImpulses:
@@ -182,7 +223,7 @@ class SoftContacts:
     def substep_for(self, state: State, dt: float) -> tuple[int, float]:
         """(count, length) of the sub-steps of an outer step dt: at most dt_c each, and no
         particle moving more than 2.5 % of the neighbour skin in one."""
-        v_max = float(np.sqrt((state.V ** 2).sum(axis=0)).max()) if state.count else 0.0
+        v_max = float(np.sqrt((state.V**2).sum(axis=0)).max()) if state.count else 0.0
         h = self.substep
         if v_max > 0.0:
             h = min(h, 0.025 * self.skin / v_max)
@@ -212,34 +253,116 @@ class SoftContacts:
             # room for every contact of the list to begin in one sub-step
             start_i = np.zeros(state.count + 2 * self.pi.size + 2, np.int64)
             start_J = np.zeros((3, start_i.size))
-            step = ks.substeps(n - done, h, R, V, state.radius, state.mass, state.inv_mass, state.charge,
-                               ex, ey, ez, self.x_from, electric_on, bx, by, bz, rotate, self.pi, self.pj,
-                               self.p_active, self.p_damping, self.p_xi, self.p_sliding, on, wx, facing,
-                               self.w_active, self.w_damping, self.w_xi, self.w_sliding, self.k_n, self.k_t, self.k_n,
-                               self.k_t, self.law.tangential_damping, rest.e0, rest.e_min, rest.v_star,
-                               self.zeta_table, self.e_low, self.e_high, self.law.friction_static,
-                               self.law.friction_dynamic, self.R_build,
-                               0.45 * self.skin, self.Fc, self.stats, V_half, R_old, F_old, V_pred, start_i,
-                               start_J)
+            step = ks.substeps(
+                n - done,
+                h,
+                R,
+                V,
+                state.radius,
+                state.mass,
+                state.inv_mass,
+                state.charge,
+                ex,
+                ey,
+                ez,
+                self.x_from,
+                electric_on,
+                bx,
+                by,
+                bz,
+                rotate,
+                self.pi,
+                self.pj,
+                self.p_active,
+                self.p_damping,
+                self.p_xi,
+                self.p_sliding,
+                on,
+                wx,
+                facing,
+                self.w_active,
+                self.w_damping,
+                self.w_xi,
+                self.w_sliding,
+                self.k_n,
+                self.k_t,
+                self.k_n,
+                self.k_t,
+                self.law.tangential_damping,
+                rest.e0,
+                rest.e_min,
+                rest.v_star,
+                self.zeta_table,
+                self.e_low,
+                self.e_high,
+                self.law.friction_static,
+                self.law.friction_dynamic,
+                self.R_build,
+                0.45 * self.skin,
+                self.Fc,
+                self.stats,
+                V_half,
+                R_old,
+                F_old,
+                V_pred,
+                start_i,
+                start_J,
+            )
             done += step
             if done < n:
                 self.solve_seconds += time.perf_counter() - t0
-                moved = State(R=R, V=V, radius=state.radius, mass=state.mass, inv_mass=state.inv_mass,
-                              charge=state.charge, ids=state.ids, spring_i=state.spring_i, spring_j=state.spring_j,
-                              spring_rest=state.spring_rest)
+                moved = State(
+                    R=R,
+                    V=V,
+                    radius=state.radius,
+                    mass=state.mass,
+                    inv_mass=state.inv_mass,
+                    charge=state.charge,
+                    ids=state.ids,
+                    spring_i=state.spring_i,
+                    spring_j=state.spring_j,
+                    spring_rest=state.spring_rest,
+                )
                 self.rebuild(moved)
                 t0 = time.perf_counter()
         self.substeps_done += n
-        moved = State(R=R, V=V, radius=state.radius, mass=state.mass, inv_mass=state.inv_mass, charge=state.charge,
-                      ids=state.ids, spring_i=state.spring_i, spring_j=state.spring_j, spring_rest=state.spring_rest)
+        moved = State(
+            R=R,
+            V=V,
+            radius=state.radius,
+            mass=state.mass,
+            inv_mass=state.inv_mass,
+            charge=state.charge,
+            ids=state.ids,
+            spring_i=state.spring_i,
+            spring_j=state.spring_j,
+            spring_rest=state.spring_rest,
+        )
         work = float(self.stats[0] - work_before) + self.stored_energy(moved) - stored_before
         self.solve_seconds += time.perf_counter() - t0
         return work
 
     def stored_energy(self, state: State) -> float:
         on, wx, facing = self._wall_args()
-        return float(ks.contact_energy(state.R, state.radius, self.pi, self.pj, self.p_active, self.p_xi, on, wx,
-                                       facing, self.w_active, self.w_xi, self.k_n, self.k_t, self.k_n, self.k_t))
+        return float(
+            ks.contact_energy(
+                state.R,
+                state.radius,
+                self.pi,
+                self.pj,
+                self.p_active,
+                self.p_xi,
+                on,
+                wx,
+                facing,
+                self.w_active,
+                self.w_xi,
+                self.k_n,
+                self.k_t,
+                self.k_n,
+                self.k_t,
+            )
+        )
 
     def overlaps(self, state: State) -> tuple[float, float, int]:
         if not self.pairs_on or state.count < 2:
@@ -249,8 +372,17 @@ class SoftContacts:
         while True:
             out_i = np.zeros(capacity, np.int64)
             out_j = np.zeros(capacity, np.int64)
-            found = kd.find_pair_candidates(state.R, zeros, zeros, state.radius, 0.0, 0.0,
-                                            2.0 * float(state.radius.max()) * 1.01, out_i, out_j)
+            found = kd.find_pair_candidates(
+                state.R,
+                zeros,
+                zeros,
+                state.radius,
+                0.0,
+                0.0,
+                2.0 * float(state.radius.max()) * 1.01,
+                out_i,
+                out_j,
+            )
             if found <= capacity:
                 break
             capacity = 2 * found
@@ -281,4 +413,4 @@ class SoftContacts:
     def _m_ref(self) -> float:
         p = self.scene.particles
         a = min(p.radii) if p.radii else p.radius
-        return p.density * 4.0 / 3.0 * math.pi * a ** 3
+        return p.density * 4.0 / 3.0 * math.pi * a**3

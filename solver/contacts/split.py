@@ -86,8 +86,9 @@ class SplitImpulses:
         self.scene = scene
         self.law = scene.contact
         self.restitution = scene.contact.restitution_law
-        self.finder = CandidateFinder(scene.contact.particles,
-                                      scene.wall if scene.wall is not None and scene.contact.wall else None)
+        self.finder = CandidateFinder(
+            scene.contact.particles, scene.wall if scene.wall is not None and scene.contact.wall else None
+        )
         self.key_base = int(state.count) + 1
         self.memory = ContactMemory()
         self.solve_seconds = 0.0
@@ -113,8 +114,14 @@ class SplitImpulses:
     def describe(self) -> dict:
         """What the run reports about its contact model."""
         c = self.law
-        return {"model": "impulse", "rule": "split", "solver": c.solver, "skin_radii": c.skin,
-                "slop_radii": c.slop, "bias": c.bias}
+        return {
+            "model": "impulse",
+            "rule": "split",
+            "solver": c.solver,
+            "skin_radii": c.skin,
+            "slop_radii": c.slop,
+            "bias": c.bias,
+        }
 
     def resolve(self, state: State, A: np.ndarray, dt: float, t: float, phi: float) -> ContactImpulses:
         n = state.count
@@ -138,8 +145,9 @@ class SplitImpulses:
             fresh = ~np.isin(contact_keys(state, ni, nj, self.key_base), solved.keys)
             if not fresh.any():
                 break
-            ci, cj = order_from_wall(state, self.scene.wall, np.concatenate([ci, ni[fresh]]),
-                                     np.concatenate([cj, nj[fresh]]))
+            ci, cj = order_from_wall(
+                state, self.scene.wall, np.concatenate([ci, ni[fresh]]), np.concatenate([cj, nj[fresh]])
+            )
             warm = solved
             out.rounds += 1
         located = self._locate_stops(state, dt, solved)
@@ -157,9 +165,18 @@ class SplitImpulses:
         law = self.law
         m = solved.ci.size
         fraction = np.empty(m)
-        found = kf.stop_fractions(solved.ci, solved.cj, solved.nrm, state.V, solved.U_end,
-                                  solved.pn_imp + solved.pn_load, solved.mu, solved.start_state,
-                                  law.friction_static, fraction)
+        found = kf.stop_fractions(
+            solved.ci,
+            solved.cj,
+            solved.nrm,
+            state.V,
+            solved.U_end,
+            solved.pn_imp + solved.pn_load,
+            solved.mu,
+            solved.start_state,
+            law.friction_static,
+            fraction,
+        )
         located = fraction >= 0.0
         if found == 0:
             return located
@@ -168,15 +185,28 @@ class SplitImpulses:
         # warm-started from the solved load phase: at most the load phase's warm budget
         passes = min(law.max_passes, law.max_passes_load) if law.solver == "sequential" else 1
         v_tol = law.position_tolerance * float(state.radius.min()) / dt
-        used, ok = ki.sequential_impulses(solved.ci, solved.cj, solved.nrm, solved.target, solved.mu, state.inv_mass,
-                                          solved.U_end, solved.pn_load, solved.pt_load, passes, law.pass_tolerance,
-                                          law.relaxation, v_tol)
+        used, ok = ki.sequential_impulses(
+            solved.ci,
+            solved.cj,
+            solved.nrm,
+            solved.target,
+            solved.mu,
+            state.inv_mass,
+            solved.U_end,
+            solved.pn_load,
+            solved.pt_load,
+            passes,
+            law.pass_tolerance,
+            law.relaxation,
+            v_tol,
+        )
         solved.passes += used
         solved.capped += int(not ok)
         return located
 
-    def _solve_set(self, state: State, A: np.ndarray, dt: float, ci: np.ndarray, cj: np.ndarray,
-                   warm: ContactSet | None) -> ContactSet:
+    def _solve_set(
+        self, state: State, A: np.ndarray, dt: float, ci: np.ndarray, cj: np.ndarray, warm: ContactSet | None
+    ) -> ContactSet:
         """Targets, friction coefficients and both phases for one candidate set."""
         law = self.law
         rest = self.restitution
@@ -189,14 +219,48 @@ class SplitImpulses:
         target = np.empty(m)
         impact = np.empty(m, np.bool_)
         e_used = np.empty(m)
-        ki.contact_targets(ci, cj, state.radius, gap, closing, push, approach, dt, law.gamma * dt,
-                           law.skin, law.slop, law.bias, rest.e0, rest.e_min, rest.v_star,
-                           target, impact, e_used)
+        ki.contact_targets(
+            ci,
+            cj,
+            state.radius,
+            gap,
+            closing,
+            push,
+            approach,
+            dt,
+            law.gamma * dt,
+            law.skin,
+            law.slop,
+            law.bias,
+            rest.e0,
+            rest.e_min,
+            rest.v_star,
+            target,
+            impact,
+            e_used,
+        )
         mu = np.empty(m)
         start_state = np.empty(m, np.int8)
-        kf.friction_coefficients(ci, cj, nrm, state.V, A, mu_red, target, closing, push, impact,
-                                 recall.get(mem.sliding, -1).astype(np.int8), state.radius, dt, law.slop,
-                                 law.friction_static, law.friction_dynamic, mu, start_state)
+        kf.friction_coefficients(
+            ci,
+            cj,
+            nrm,
+            state.V,
+            A,
+            mu_red,
+            target,
+            closing,
+            push,
+            impact,
+            recall.get(mem.sliding, -1).astype(np.int8),
+            state.radius,
+            dt,
+            law.slop,
+            law.friction_static,
+            law.friction_dynamic,
+            mu,
+            start_state,
+        )
         passes = law.max_passes if law.solver == "sequential" else 1
         v_tol = law.position_tolerance * float(state.radius.min()) / dt
 
@@ -223,21 +287,68 @@ class SplitImpulses:
             pt_load[:, known] = pt
         U = state.V.copy()
         ki.apply_impulses(ci, cj, nrm, pn_imp, pt_imp, state.inv_mass, U)
-        used1, ok1 = ki.sequential_impulses(ci, cj, nrm, target, mu, state.inv_mass, U, pn_imp, pt_imp,
-                                            passes, law.pass_tolerance, law.relaxation, v_tol)
+        used1, ok1 = ki.sequential_impulses(
+            ci,
+            cj,
+            nrm,
+            target,
+            mu,
+            state.inv_mass,
+            U,
+            pn_imp,
+            pt_imp,
+            passes,
+            law.pass_tolerance,
+            law.relaxation,
+            v_tol,
+        )
         U0 = U + dt * A
         U_end = U0.copy()
         ki.apply_impulses(ci, cj, nrm, pn_load, pt_load, state.inv_mass, U_end)
         load_passes = min(passes, law.max_passes_load) if (warm is not None or np.any(known)) else passes
-        used2, ok2 = ki.sequential_impulses(ci, cj, nrm, target, mu, state.inv_mass, U_end, pn_load, pt_load,
-                                            load_passes, law.pass_tolerance, law.relaxation, v_tol)
-        return ContactSet(ci=ci, cj=cj, keys=keys, recall=recall, nrm=nrm, gap=gap, closing=closing,
-                          approach=approach, target=target, impact=impact, mu=mu, start_state=start_state,
-                          pn_imp=pn_imp, pt_imp=pt_imp, pn_load=pn_load, pt_load=pt_load, U=U, U0=U0,
-                          U_end=U_end, passes=used1 + used2, capped=int(not ok1) + int(not ok2), mu_red=mu_red)
+        used2, ok2 = ki.sequential_impulses(
+            ci,
+            cj,
+            nrm,
+            target,
+            mu,
+            state.inv_mass,
+            U_end,
+            pn_load,
+            pt_load,
+            load_passes,
+            law.pass_tolerance,
+            law.relaxation,
+            v_tol,
+        )
+        return ContactSet(
+            ci=ci,
+            cj=cj,
+            keys=keys,
+            recall=recall,
+            nrm=nrm,
+            gap=gap,
+            closing=closing,
+            approach=approach,
+            target=target,
+            impact=impact,
+            mu=mu,
+            start_state=start_state,
+            pn_imp=pn_imp,
+            pt_imp=pt_imp,
+            pn_load=pn_load,
+            pt_load=pt_load,
+            U=U,
+            U0=U0,
+            U_end=U_end,
+            passes=used1 + used2,
+            capped=int(not ok1) + int(not ok2),
+            mu_red=mu_red,
+        )
 
-    def _finish(self, state: State, dt: float, t: float, solved: ContactSet, located: np.ndarray,
-                out: ContactImpulses) -> None:
+    def _finish(
+        self, state: State, dt: float, t: float, solved: ContactSet, located: np.ndarray, out: ContactImpulses
+    ) -> None:
         """Impulses per particle and the memory to keep if the step is accepted."""
         ci, cj, keys = solved.ci, solved.cj, solved.keys
         m = ci.size
@@ -256,22 +367,69 @@ class SplitImpulses:
         slide_steps = np.empty(m, np.int64)
         slide_distance = np.empty(m)
         stopped = np.empty(m, np.bool_)
-        kf.friction_update(ci, cj, solved.nrm, state.V, solved.U, solved.U_end, solved.pn_imp + solved.pn_load,
-                           solved.pt_imp + solved.pt_load, solved.mu, solved.start_state, located, solved.gap,
-                           solved.closing, solved.approach, solved.impact, state.radius, self.law.skin, t, dt,
-                           prev_start, prev_steps, prev_distance, new_state, approach, slide_start, slide_steps,
-                           slide_distance, stopped)
+        kf.friction_update(
+            ci,
+            cj,
+            solved.nrm,
+            state.V,
+            solved.U,
+            solved.U_end,
+            solved.pn_imp + solved.pn_load,
+            solved.pt_imp + solved.pt_load,
+            solved.mu,
+            solved.start_state,
+            located,
+            solved.gap,
+            solved.closing,
+            solved.approach,
+            solved.impact,
+            state.radius,
+            self.law.skin,
+            t,
+            dt,
+            prev_start,
+            prev_steps,
+            prev_distance,
+            new_state,
+            approach,
+            slide_start,
+            slide_steps,
+            slide_distance,
+            stopped,
+        )
         a = np.where(cj >= 0, np.minimum(state.radius[ci], state.radius[np.maximum(cj, 0)]), state.radius[ci])
-        out.stops = [(float(t + dt - prev_start[k]), int(prev_steps[k]) + 1, float(slide_distance[k] / a[k]))
-                     for k in np.nonzero(stopped)[0]]
+        out.stops = [
+            (float(t + dt - prev_start[k]), int(prev_steps[k]) + 1, float(slide_distance[k] / a[k]))
+            for k in np.nonzero(stopped)[0]
+        ]
         g = self.scene.integrator
         out.closing_rate, out.slide_dt = kf.step_limit_measures(
-            ci, cj, solved.nrm, state.V, solved.closing, solved.pn_load, solved.mu, solved.start_state,
-            solved.mu_red, state.radius, dt, prev_distance, t - prev_start, self.long_steps, self.order,
-            g.slide_tolerance)
+            ci,
+            cj,
+            solved.nrm,
+            state.V,
+            solved.closing,
+            solved.pn_load,
+            solved.mu,
+            solved.start_state,
+            solved.mu_red,
+            state.radius,
+            dt,
+            prev_distance,
+            t - prev_start,
+            self.long_steps,
+            self.order,
+            g.slide_tolerance,
+        )
         order = np.argsort(keys, kind="stable")
         out.memory = ContactMemory(
-            keys=keys[order], approach=approach[order], sliding=new_state[order],
-            slide_start=slide_start[order], slide_steps=slide_steps[order], slide_distance=slide_distance[order],
+            keys=keys[order],
+            approach=approach[order],
+            sliding=new_state[order],
+            slide_start=slide_start[order],
+            slide_steps=slide_steps[order],
+            slide_distance=slide_distance[order],
             pn_load=solved.pn_load[order],
-            pt_load=solved.pt_load[:, order], dt=dt)
+            pt_load=solved.pt_load[:, order],
+            dt=dt,
+        )

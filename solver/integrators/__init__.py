@@ -30,6 +30,7 @@ from .kdk import Boris, Verlet
 from .phi import PhiRule
 from .respa import Respa
 
+
 def make_integrator(scene: Scene, state: State):
     """(integrator, force model, step control) for the scene's method: the one place
     that reads ``integrator.method``."""

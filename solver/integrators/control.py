@@ -31,7 +31,6 @@ import math
 from ..scene import Integrator
 from .base import SimulationError
 
-
 #: a step retried at (or continued after) a physical limit starts at this fraction of it
 LIMIT_MARGIN = 0.8
 
@@ -93,8 +92,16 @@ class StepControl:
             dt = remaining
         return dt
 
-    def verdict(self, dt: float, K: int, err_1: float, err: float, converged: bool, where: str,
-                limit: float = math.inf) -> bool:
+    def verdict(
+        self,
+        dt: float,
+        K: int,
+        err_1: float,
+        err: float,
+        converged: bool,
+        where: str,
+        limit: float = math.inf,
+    ) -> bool:
         g = self.g
         if not self.adaptive:
             return True
@@ -118,9 +125,13 @@ class StepControl:
         self.rejections_in_row += 1
         self.dt = step_factor(g, K, err_1, err, False) * dt
         if self.rejections_in_row > g.max_rejections:
-            raise SimulationError(f"{where}: {self.rejections_in_row} step rejections in a row "
-                                  f"(last err = {err:.3g}, dt = {dt:.3g} s)")
+            raise SimulationError(
+                f"{where}: {self.rejections_in_row} step rejections in a row "
+                f"(last err = {err:.3g}, dt = {dt:.3g} s)"
+            )
         if self.dt < g.dt_min:
-            raise SimulationError(f"{where}: the step size fell to {self.dt:.3g} s, below "
-                                  f"integrator.dt_min = {g.dt_min:g} s (fixed-point iteration err = {err:.3g})")
+            raise SimulationError(
+                f"{where}: the step size fell to {self.dt:.3g} s, below "
+                f"integrator.dt_min = {g.dt_min:g} s (fixed-point iteration err = {err:.3g})"
+            )
         return False

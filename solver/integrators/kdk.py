@@ -45,7 +45,9 @@ class KickDriftKick:
         self.rotating = self.rotate and any(self.B)
         self._mask = np.ones(0)
 
-    def attempt(self, state: State, F: np.ndarray, contacts: ContactImpulses, dt: float, where: str) -> Attempt:
+    def attempt(
+        self, state: State, F: np.ndarray, contacts: ContactImpulses, dt: float, where: str
+    ) -> Attempt:
         inv_m = state.inv_mass
         V = state.V + contacts.J_imp * inv_m
         V_jump = V.copy()

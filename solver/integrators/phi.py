@@ -59,7 +59,9 @@ class PhiRule:
         the split entry (MODEL.md 4: the paper's entry makes the slide error first order)."""
         return 2 if self.phi == 0.5 and self.g.impulse_entry == "split" else 1
 
-    def attempt(self, state: State, F: np.ndarray, contacts: ContactImpulses, dt: float, where: str) -> Attempt:
+    def attempt(
+        self, state: State, F: np.ndarray, contacts: ContactImpulses, dt: float, where: str
+    ) -> Attempt:
         g = self.g
         phi = self.phi
         inv_m = state.inv_mass
@@ -93,14 +95,25 @@ class PhiRule:
         changes = []
 
         def attempt(K: int, converged: bool) -> Attempt:
-            return Attempt(dt=dt, R=R_k, V=V_k, V_jump=V_jump, contacts=contacts, K=K, err_1=err_1, err=err,
-                           converged=converged)
+            return Attempt(
+                dt=dt,
+                R=R_k,
+                V=V_k,
+                V_jump=V_jump,
+                contacts=contacts,
+                K=K,
+                err_1=err_1,
+                err=err,
+                converged=converged,
+            )
 
         for K in range(1, k_max + 1):
             if g.field_edge == "iterate" and K > 1:
                 self.forces.field_mask(R_k, mask)
             self.forces.evaluate(R_k, V_k, mask, F_k)
-            change, travel, scale = ki.phi_update(state.R, V_stream, W, F, F_k, inv_m, dt, phi, R_k, R_new, V_new)
+            change, travel, scale = ki.phi_update(
+                state.R, V_stream, W, F, F_k, inv_m, dt, phi, R_k, R_new, V_new
+            )
             self.iterations += 1
             err = change / max(travel, floor)
             errors.append(err)
@@ -127,5 +140,6 @@ class PhiRule:
                 f"{where}: fixed-step implicit iteration did not converge at dt = {dt:.4g} s after "
                 f"{len(errors)} iterations (err = {errors[-1]:.3g} > tol = {g.tol:g}, contraction "
                 f"ratio {rate:.3g} of successive iterate differences); the fixed point contracts only when "
-                f"(phi dt)^2 |dF/dr|/m < 1 and phi dt |q B|/m < 1: use a smaller dt or 'adaptive-phi'")
+                f"(phi dt)^2 |dF/dr|/m < 1 and phi dt |q B|/m < 1: use a smaller dt or 'adaptive-phi'"
+            )
         return attempt(k_max, False)

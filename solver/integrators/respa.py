@@ -12,9 +12,9 @@ outer step, reused at the next). The outer step is limited by the displacement i
 while particles move fast: dt <= ``outer_displacement`` a_min / v_max (the near field
 changes on the scale of the gaps), and by ``outer_dt`` (1e-4 s: an outer kick is a
 velocity jump F_slow dt / (2m) that resting contacts must absorb; at 2.5e-3 s the near
-field kicked deposits and a spring slid a pair that static friction must hold). q E is in the sub-steps because a
-force that presses particles into their contacts must be (MODEL.md 10: in an outer kick
-it kicked the deposit off the wall every step).
+field kicked deposits and a spring slid a pair that static friction must hold). q E is
+in the sub-steps because a force that presses particles into their contacts must be
+(MODEL.md 10: in an outer kick it kicked the deposit off the wall every step).
 """
 
 from __future__ import annotations
@@ -51,12 +51,14 @@ class Respa:
         """The outer step allowed by the displacement rule (s)."""
         if not state.count:
             return math.inf
-        v_max = float(np.sqrt((state.V ** 2).sum(axis=0)).max())
+        v_max = float(np.sqrt((state.V**2).sum(axis=0)).max())
         if v_max <= 0.0:
             return math.inf
         return self.g.outer_displacement * float(state.radius.min()) / v_max
 
-    def attempt(self, state: State, F: np.ndarray, contacts: ContactImpulses, dt: float, where: str) -> Attempt:
+    def attempt(
+        self, state: State, F: np.ndarray, contacts: ContactImpulses, dt: float, where: str
+    ) -> Attempt:
         inv_m = state.inv_mass
         V = state.V.copy()
         zero = np.zeros_like(F)

@@ -83,16 +83,20 @@ def find_pair_candidates(R, V, A, radius, dt, skin, cell, out_i, out_j):
                         nx = dx / d
                         ny = dy / d
                         nz = dz / d
-                        c = ((V[0, i] - V[0, j]) * nx + (V[1, i] - V[1, j]) * ny
-                             + (V[2, i] - V[2, j]) * nz)
-                        push = ((A[0, i] - A[0, j]) * nx + (A[1, i] - A[1, j]) * ny
-                                + (A[2, i] - A[2, j]) * nz)
+                        c = (V[0, i] - V[0, j]) * nx + (V[1, i] - V[1, j]) * ny + (V[2, i] - V[2, j]) * nz
+                        push = (A[0, i] - A[0, j]) * nx + (A[1, i] - A[1, j]) * ny + (A[2, i] - A[2, j]) * nz
                         # margin: what the smooth push could move the pair if the contacts that
                         # hold it gave way this step (saves re-detection rounds)
                         margin = 0.0
                         if skin > 0.0:
-                            margin = (math.sqrt(A[0, i] ** 2 + A[1, i] ** 2 + A[2, i] ** 2)
-                                      + math.sqrt(A[0, j] ** 2 + A[1, j] ** 2 + A[2, j] ** 2)) * dt * dt
+                            margin = (
+                                (
+                                    math.sqrt(A[0, i] ** 2 + A[1, i] ** 2 + A[2, i] ** 2)
+                                    + math.sqrt(A[0, j] ** 2 + A[1, j] ** 2 + A[2, j] ** 2)
+                                )
+                                * dt
+                                * dt
+                            )
                         reach = max(c, c + push * dt, 0.0) * dt + skin * min(radius[i], radius[j]) + margin
                         if gap <= reach:
                             if found < out_i.size:

@@ -38,8 +38,26 @@ def _tangential(rx, ry, rz, nx, ny, nz):
 
 
 @jit
-def friction_coefficients(ci, cj, nrm, V, A, mu_red, target, closing, push, impact, remembered, radius,
-                          dt, slop, mu_s, mu_d, out_mu, out_state):
+def friction_coefficients(
+    ci,
+    cj,
+    nrm,
+    V,
+    A,
+    mu_red,
+    target,
+    closing,
+    push,
+    impact,
+    remembered,
+    radius,
+    dt,
+    slop,
+    mu_s,
+    mu_d,
+    out_mu,
+    out_state,
+):
     """Friction coefficient of each contact for this step and its state at the start.
 
     ``remembered``: the state the memory holds for the contact (-1: new). A new contact:
@@ -113,9 +131,36 @@ def stop_fractions(ci, cj, nrm, V_start, V_end, pn_total, mu, start_state, mu_s,
 
 
 @jit
-def friction_update(ci, cj, nrm, V_start, V_plus, V_end, pn_total, pt_total, mu, start_state, located, gap, closing,
-                    approach, impact, radius, skin, t, dt, prev_start, prev_steps, prev_distance, out_state,
-                    out_approach, out_slide_start, out_slide_steps, out_slide_distance, out_stopped):
+def friction_update(
+    ci,
+    cj,
+    nrm,
+    V_start,
+    V_plus,
+    V_end,
+    pn_total,
+    pt_total,
+    mu,
+    start_state,
+    located,
+    gap,
+    closing,
+    approach,
+    impact,
+    radius,
+    skin,
+    t,
+    dt,
+    prev_start,
+    prev_steps,
+    prev_distance,
+    out_state,
+    out_approach,
+    out_slide_start,
+    out_slide_steps,
+    out_slide_distance,
+    out_stopped,
+):
     """The contact's state after the step, what it remembers, and the stops.
 
     * state: -1 unloaded (no normal impulse); 1 sliding when |pt| reached mu pn (to a
@@ -165,8 +210,11 @@ def friction_update(ci, cj, nrm, V_start, V_plus, V_end, pn_total, pt_total, mu,
         out_slide_start[k] = prev_start[k] if continuing else t
         rx, ry, rz = _relative(V_plus, i, j)
         wpx, wpy, wpz = _tangential(rx, ry, rz, nx, ny, nz)
-        slipped = 0.5 * (math.sqrt(wpx * wpx + wpy * wpy + wpz * wpz)
-                         + math.sqrt(w1x * w1x + w1y * w1y + w1z * w1z)) * dt
+        slipped = (
+            0.5
+            * (math.sqrt(wpx * wpx + wpy * wpy + wpz * wpz) + math.sqrt(w1x * w1x + w1y * w1y + w1z * w1z))
+            * dt
+        )
         out_slide_distance[k] = (prev_distance[k] if continuing else 0.0) + slipped
         if state == 1:
             out_slide_steps[k] = prev_steps[k] + 1 if continuing else 1
@@ -188,8 +236,24 @@ def stop_steps(distance, radius, long_steps, order, tolerance):
 
 
 @jit
-def step_limit_measures(ci, cj, nrm, V, closing, pn_total, mu, state_start, mu_red, radius, dt, slid, elapsed,
-                        long_steps, order, tolerance):
+def step_limit_measures(
+    ci,
+    cj,
+    nrm,
+    V,
+    closing,
+    pn_total,
+    mu,
+    state_start,
+    mu_red,
+    radius,
+    dt,
+    slid,
+    elapsed,
+    long_steps,
+    order,
+    tolerance,
+):
     """(largest closing rate c/a (1/s) of the closing contacts, the largest step (s) that
     resolves every slide's stop by the steps it needs) for the impulse model's physical
     step limits [MODEL.md 10]. A sliding contact with slip speed w and load-bearing normal

@@ -23,10 +23,27 @@ _cone_limit = law(laws.cone_limit)
 _sticks = law(laws.sticks)
 
 
-
 @jit
-def contact_targets(ci, cj, radius, gap, closing, push, approach, dt, dt_collision, skin, slop, bias,
-                    e0, e_min, v_star, target, impact, e_used):
+def contact_targets(
+    ci,
+    cj,
+    radius,
+    gap,
+    closing,
+    push,
+    approach,
+    dt,
+    dt_collision,
+    skin,
+    slop,
+    bias,
+    e0,
+    e_min,
+    v_star,
+    target,
+    impact,
+    e_used,
+):
     """Target closing speed of each contact for the split rule [MODEL.md 3, 4].
 
     * touching (gap <= skin) and closing at the (frozen) approach speed c_ref > 0:
@@ -73,8 +90,9 @@ def apply_impulses(ci, cj, nrm, pn, pt, inv_mass, U):
 
 
 @jit
-def sequential_impulses(ci, cj, nrm, target, mu, inv_mass, U, pn, pt, max_passes, tolerance, relaxation,
-                        velocity_tolerance):
+def sequential_impulses(
+    ci, cj, nrm, target, mu, inv_mass, U, pn, pt, max_passes, tolerance, relaxation, velocity_tolerance
+):
     """Projected Gauss-Seidel passes over the contacts (sequential impulses).
 
     Per contact: the normal impulse accumulator pn >= 0 is moved so that the closing
@@ -156,8 +174,9 @@ def sequential_impulses(ci, cj, nrm, target, mu, inv_mass, U, pn, pt, max_passes
 
 
 @jit
-def paper_impulses(ci, cj, nrm, gap, closing, push, mu_red, R, V, A, inv_mass, dt_collision,
-                   e0, e_min, v_star, mu_s, mu_d, J):
+def paper_impulses(
+    ci, cj, nrm, gap, closing, push, mu_red, R, V, A, inv_mass, dt_collision, e0, e_min, v_star, mu_s, mu_d, J
+):
     """The paper's rule taken literally [MODEL.md 3]: one pass from the start state.
 
     Contact when the spheres touch (gap <= 0) and approach; P = mu_red ((1+e) c +

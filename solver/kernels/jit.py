@@ -57,14 +57,20 @@ def law(function):
     key = (function.__module__, function.__qualname__)
     if key not in _LAWS:
         names = set(function.__code__.co_names)
-        calls = {name: value for name, value in function.__globals__.items()
-                 if name in names and inspect.isfunction(value) and value is not function
-                 and value.__module__ == function.__module__}
+        calls = {
+            name: value
+            for name, value in function.__globals__.items()
+            if name in names
+            and inspect.isfunction(value)
+            and value is not function
+            and value.__module__ == function.__module__
+        }
         if calls:
             scope = dict(function.__globals__)
             scope.update({name: law(value) for name, value in calls.items()})
-            copy = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__,
-                                      function.__closure__)
+            copy = types.FunctionType(
+                function.__code__, scope, function.__name__, function.__defaults__, function.__closure__
+            )
             copy.__module__ = function.__module__
             copy.__qualname__ = function.__qualname__
             copy.__doc__ = function.__doc__

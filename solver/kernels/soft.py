@@ -91,15 +91,56 @@ def _tangential_force(x0, x1, x2, vtx, vty, vtz, nx, ny, nz, h, normal, k_t, dam
     limit = mu * normal
     if f2 > limit * limit:
         fx, fy, fz, _ = _coulomb(fx, fy, fz, normal, mu_d)
-        return (fx, fy, fz, -(fx + damping_t * vtx) / k_t, -(fy + damping_t * vty) / k_t,
-                -(fz + damping_t * vtz) / k_t, 1)
+        return (
+            fx,
+            fy,
+            fz,
+            -(fx + damping_t * vtx) / k_t,
+            -(fy + damping_t * vty) / k_t,
+            -(fz + damping_t * vtz) / k_t,
+            1,
+        )
     return fx, fy, fz, x0, x1, x2, 0
 
 
 @jit
-def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x, facing,
-                   w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping,
-                   e0, e_min, v_star, zeta_table, e_low, e_high, mu_s, mu_d, h, Fc, start_i, start_J, stats):
+def contact_forces(
+    R,
+    V,
+    radius,
+    mass,
+    pi,
+    pj,
+    p_active,
+    p_damping,
+    p_xi,
+    p_sliding,
+    wall_on,
+    wall_x,
+    facing,
+    w_active,
+    w_damping,
+    w_xi,
+    w_sliding,
+    k_n,
+    k_t,
+    k_n_wall,
+    k_t_wall,
+    tangential_damping,
+    e0,
+    e_min,
+    v_star,
+    zeta_table,
+    e_low,
+    e_high,
+    mu_s,
+    mu_d,
+    h,
+    Fc,
+    start_i,
+    start_J,
+    stats,
+):
     """Fc = the soft contact forces (3, N) at positions R and velocities V (the end-of-step
     velocities predicted by the caller, so that the dashpot is not a half step late);
     updates the histories (xi advanced by h).
@@ -149,8 +190,23 @@ def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_slid
             p_sliding[k] = 0
         fn = _normal_force(overlap, closing, k_n, p_damping[k])
         ft0, ft1, ft2, p_xi[0, k], p_xi[1, k], p_xi[2, k], p_sliding[k] = _tangential_force(
-            p_xi[0, k], p_xi[1, k], p_xi[2, k], rx - closing * nx, ry - closing * ny, rz - closing * nz, nx, ny, nz,
-            h, fn, k_t, tangential_damping * p_damping[k], p_sliding[k], mu_s, mu_d)
+            p_xi[0, k],
+            p_xi[1, k],
+            p_xi[2, k],
+            rx - closing * nx,
+            ry - closing * ny,
+            rz - closing * nz,
+            nx,
+            ny,
+            nz,
+            h,
+            fn,
+            k_t,
+            tangential_damping * p_damping[k],
+            p_sliding[k],
+            mu_s,
+            mu_d,
+        )
         fx = -fn * nx + ft0
         fy = -fn * ny + ft1
         fz = -fn * nz + ft2
@@ -184,15 +240,32 @@ def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_slid
             begins = w_active[i] == 0
             if begins:
                 w_active[i] = 1
-                w_damping[i] = _begin(closing, mass[i], k_n_wall, e0, e_min, v_star, zeta_table, e_low, e_high)
+                w_damping[i] = _begin(
+                    closing, mass[i], k_n_wall, e0, e_min, v_star, zeta_table, e_low, e_high
+                )
                 w_xi[0, i] = 0.0
                 w_xi[1, i] = 0.0
                 w_xi[2, i] = 0.0
                 w_sliding[i] = 0
             fn = _normal_force(depth, closing, k_n_wall, w_damping[i])
             ft0, ft1, ft2, w_xi[0, i], w_xi[1, i], w_xi[2, i], w_sliding[i] = _tangential_force(
-                w_xi[0, i], w_xi[1, i], w_xi[2, i], V[0, i] - closing * nx, V[1, i], V[2, i], nx, 0.0, 0.0, h, fn,
-                k_t_wall, tangential_damping * w_damping[i], w_sliding[i], mu_s, mu_d)
+                w_xi[0, i],
+                w_xi[1, i],
+                w_xi[2, i],
+                V[0, i] - closing * nx,
+                V[1, i],
+                V[2, i],
+                nx,
+                0.0,
+                0.0,
+                h,
+                fn,
+                k_t_wall,
+                tangential_damping * w_damping[i],
+                w_sliding[i],
+                mu_s,
+                mu_d,
+            )
             fx = -fn * nx + ft0
             Fc[0, i] += fx
             Fc[1, i] += ft1
@@ -210,10 +283,61 @@ def contact_forces(R, V, radius, mass, pi, pj, p_active, p_damping, p_xi, p_slid
 
 
 @jit
-def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, electric_on, bx, by, bz, rotate,
-             pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x, facing, w_active, w_damping, w_xi,
-             w_sliding, k_n, k_t, k_n_wall, k_t_wall, tangential_damping, e0, e_min, v_star, zeta_table, e_low,
-             e_high, mu_s, mu_d, R_build, rebuild_at, Fc, stats, V_half, R_old, F_old, V_pred, start_i, start_J):
+def substeps(
+    n,
+    h,
+    R,
+    V,
+    radius,
+    mass,
+    inv_mass,
+    charge,
+    ex,
+    ey,
+    ez,
+    x_from,
+    electric_on,
+    bx,
+    by,
+    bz,
+    rotate,
+    pi,
+    pj,
+    p_active,
+    p_damping,
+    p_xi,
+    p_sliding,
+    wall_on,
+    wall_x,
+    facing,
+    w_active,
+    w_damping,
+    w_xi,
+    w_sliding,
+    k_n,
+    k_t,
+    k_n_wall,
+    k_t_wall,
+    tangential_damping,
+    e0,
+    e_min,
+    v_star,
+    zeta_table,
+    e_low,
+    e_high,
+    mu_s,
+    mu_d,
+    R_build,
+    rebuild_at,
+    Fc,
+    stats,
+    V_half,
+    R_old,
+    F_old,
+    V_pred,
+    start_i,
+    start_J,
+):
     """Advance (R, V) by up to n sub-steps: kick h/2, (rotate about B by h,) drift, fast
     forces, kick h/2. ``Fc`` holds the contact forces at the current state on entry and
     on exit. Returns the number of sub-steps done (< n when the list must be rebuilt)."""
@@ -251,10 +375,43 @@ def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, ele
                 for d in range(3):
                     V_pred[d, i] += V[d, i] - V_half[d, i]
         work = 0.0
-        events = contact_forces(R, V_pred, radius, mass, pi, pj, p_active, p_damping, p_xi, p_sliding, wall_on, wall_x,
-                       facing, w_active, w_damping, w_xi, w_sliding, k_n, k_t, k_n_wall, k_t_wall,
-                       tangential_damping, e0, e_min, v_star, zeta_table, e_low, e_high, mu_s, mu_d, h, Fc, start_i,
-                       start_J, stats)
+        events = contact_forces(
+            R,
+            V_pred,
+            radius,
+            mass,
+            pi,
+            pj,
+            p_active,
+            p_damping,
+            p_xi,
+            p_sliding,
+            wall_on,
+            wall_x,
+            facing,
+            w_active,
+            w_damping,
+            w_xi,
+            w_sliding,
+            k_n,
+            k_t,
+            k_n_wall,
+            k_t_wall,
+            tangential_damping,
+            e0,
+            e_min,
+            v_star,
+            zeta_table,
+            e_low,
+            e_high,
+            mu_s,
+            mu_d,
+            h,
+            Fc,
+            start_i,
+            start_J,
+            stats,
+        )
         moved = 0.0
         for i in range(count):
             w = 0.5 * h * inv_mass[i]
@@ -282,8 +439,9 @@ def substeps(n, h, R, V, radius, mass, inv_mass, charge, ex, ey, ez, x_from, ele
 
 
 @jit
-def contact_energy(R, radius, pi, pj, p_active, p_xi, wall_on, wall_x, facing, w_active, w_xi, k_n, k_t,
-                   k_n_wall, k_t_wall):
+def contact_energy(
+    R, radius, pi, pj, p_active, p_xi, wall_on, wall_x, facing, w_active, w_xi, k_n, k_t, k_n_wall, k_t_wall
+):
     """Elastic energy (J) stored in the contacts' normal and tangential springs."""
     total = 0.0
     for k in range(pi.size):

@@ -58,8 +58,9 @@ def paper_normal_impulse(c: float, a_push: float, mu_red: float, e: float, dt_co
     return mu_red * ((1.0 + e) * c + a_push * dt_collision)
 
 
-def load_carrying_impulse(c: float, a_push: float, mu_red: float, e: float, dt: float,
-                          dt_collision: float) -> float:
+def load_carrying_impulse(
+    c: float, a_push: float, mu_red: float, e: float, dt: float, dt_collision: float
+) -> float:
     """Impulse that carries a resting load [MODEL.md 3, failure 1], clipped at 0.
 
     P = mu_red (c + A dt + max(0, e c - A (dt - delta_t))): the paper's impulse when the

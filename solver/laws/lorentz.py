@@ -16,8 +16,9 @@ def electric_force(q: float, inside: float, ex: float, ey: float, ez: float) -> 
     return s * ex, s * ey, s * ez
 
 
-def magnetic_force(q: float, vx: float, vy: float, vz: float, bx: float, by: float,
-                   bz: float) -> tuple[float, float, float]:
+def magnetic_force(
+    q: float, vx: float, vy: float, vz: float, bx: float, by: float, bz: float
+) -> tuple[float, float, float]:
     """q v x B (N) at velocity v (m/s) in B (T); it does no work (F . v = 0)."""
     return q * (vy * bz - vz * by), q * (vz * bx - vx * bz), q * (vx * by - vy * bx)
 
@@ -30,8 +31,9 @@ def lorentz_force(q, ex, ey, ez, vx, vy, vz, bx, by, bz):
     return e[0] + m[0], e[1] + m[1], e[2] + m[2]
 
 
-def electric_potential(q: float, x: float, y: float, z: float, ex: float, ey: float, ez: float,
-                       x_from: float) -> float:
+def electric_potential(
+    q: float, x: float, y: float, z: float, ex: float, ey: float, ez: float, x_from: float
+) -> float:
     """Field potential (J) -q E . (r - r_edge) inside the region x >= x_from, 0 outside
     [MODEL.md 9]; continuous at the edge for E along x. ``x_from = -inf``: -q E . r."""
     if x < x_from:

@@ -26,7 +26,7 @@ def penalty_force(depth: float, stiffness: float, exponent: float) -> float:
     """Magnitude K delta^beta (N) for depth delta > 0, else 0; it acts along the facing."""
     if depth <= 0.0:
         return 0.0
-    return stiffness * depth ** exponent
+    return stiffness * depth**exponent
 
 
 def penalty_energy(depth: float, stiffness: float, exponent: float) -> float:

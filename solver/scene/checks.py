@@ -47,8 +47,14 @@ def _vector(key: str, value: Any) -> Vector:
     return out  # type: ignore[return-value]
 
 
-def _check_range(key: str, value: float, low: float | None = None, high: float | None = None,
-                 low_open: bool = False, high_open: bool = False) -> None:
+def _check_range(
+    key: str,
+    value: float,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> None:
     bad = False
     if low is not None:
         bad |= value <= low if low_open else value < low

@@ -13,7 +13,6 @@ from ..laws.contact import RestitutionLaw
 from .checks import Vector
 
 
-
 @dataclass(frozen=True, kw_only=True)
 class Particles:
     """Initial particles [MODEL.md 1, 7].
@@ -314,5 +313,4 @@ TABLES: dict[str, type] = {
 }
 OPTIONAL_TABLES = ("near_field", "spring", "field", "wall", "contact")
 TOP_KEYS = ("name", "description", "duration", "seed", "analysis")
-_TOP_DEFAULTS: dict[str, Any] = {"name": "", "description": "", "duration": 1.0, "seed": 0,
-                                 "analysis": ""}
+_TOP_DEFAULTS: dict[str, Any] = {"name": "", "description": "", "duration": 1.0, "seed": 0, "analysis": ""}

@@ -24,8 +24,6 @@ PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 SETTINGS_DIR = PRESET_DIR / "settings"
 
 
-
-
 def _convert(key: str, value: Any, default: Any, name: str) -> Any:
     """Convert a TOML value to the type of the dataclass field's default."""
     if name in ("positions", "velocities"):
@@ -98,7 +96,6 @@ def scene_from_dict(data: dict) -> Scene:
     return scene
 
 
-
 # --------------------------------------------------------------------------- TOML io
 
 
@@ -117,8 +114,11 @@ def scene_to_dict(scene: Scene) -> dict:
         table = getattr(scene, key)
         if table is None:
             continue
-        out[key] = {f.name: _plain(getattr(table, f.name)) for f in fields(table)
-                    if getattr(table, f.name) is not None}
+        out[key] = {
+            f.name: _plain(getattr(table, f.name))
+            for f in fields(table)
+            if getattr(table, f.name) is not None
+        }
         if key == "particles" and table.generator == "rsa-sphere":
             for k in ("positions", "velocities", "radii", "charges"):
                 out[key].pop(k)
@@ -196,7 +196,7 @@ def apply_overrides(data: dict, overrides: dict[str, Any] | list[str]) -> dict:
                 node[part] = {}
             node = node[part]
             if not isinstance(node, dict):
-                raise _fail(path, value, f"'{'.'.join(parts[:k + 1])}' is not a table")
+                raise _fail(path, value, f"'{'.'.join(parts[: k + 1])}' is not a table")
         node[parts[-1]] = value
     return data
 
@@ -211,8 +211,9 @@ def read_scene_dict(source: str | Path) -> dict:
     if not path.suffix and not path.exists():
         candidate = PRESET_DIR / f"{source}.toml"
         if not candidate.exists():
-            raise SceneError(f"scene '{source}': no such file or preset; presets: "
-                             + ", ".join(preset_names()))
+            raise SceneError(
+                f"scene '{source}': no such file or preset; presets: " + ", ".join(preset_names())
+            )
         path = candidate
     if not path.exists():
         raise SceneError(f"scene '{source}': no such file")
@@ -254,7 +255,9 @@ def load_setting(name: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for table, values in data.items():
         if table not in TABLES or not isinstance(values, dict):
-            raise SceneError(f"setting file '{path}': '{table}' is not a scene table; allowed: " + ", ".join(TABLES))
+            raise SceneError(
+                f"setting file '{path}': '{table}' is not a scene table; allowed: " + ", ".join(TABLES)
+            )
         for key, value in values.items():
             out[f"{table}.{key}"] = value
     return out

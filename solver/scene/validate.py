@@ -7,6 +7,7 @@ import math
 from .checks import _check_range, _choice, _fail
 from .tables import ANALYSES, CONTACT_MODELS, METHODS, Scene
 
+
 def validate(scene: Scene) -> None:
     """Check every value against its allowed range; raise :class:`SceneError`."""
     _check_range("duration", scene.duration, 0.0, low_open=True)
@@ -24,12 +25,16 @@ def validate(scene: Scene) -> None:
         _check_range("particles.sphere_radius", p.sphere_radius, 0.0, low_open=True)
         _check_range("particles.max_attempts", p.max_attempts, 1)
         if p.sphere_radius < p.radius:
-            raise _fail("particles.sphere_radius", p.sphere_radius,
-                        f"must be at least particles.radius = {p.radius:g}")
+            raise _fail(
+                "particles.sphere_radius",
+                p.sphere_radius,
+                f"must be at least particles.radius = {p.radius:g}",
+            )
         for key in ("positions", "velocities", "radii", "charges"):
             if getattr(p, key):
-                raise _fail(f"particles.{key}", getattr(p, key),
-                            "only allowed with particles.generator = 'list'")
+                raise _fail(
+                    f"particles.{key}", getattr(p, key), "only allowed with particles.generator = 'list'"
+                )
     else:
         n = len(p.positions)
         if n == 0:
@@ -77,8 +82,11 @@ def validate(scene: Scene) -> None:
         _check_range("contact.friction_dynamic", c.friction_dynamic, 0.0)
         _check_range("contact.friction_static", c.friction_static, 0.0)
         if c.friction_dynamic > c.friction_static:
-            raise _fail("contact.friction_dynamic", c.friction_dynamic,
-                        f"must not exceed contact.friction_static = {c.friction_static:g}")
+            raise _fail(
+                "contact.friction_dynamic",
+                c.friction_dynamic,
+                f"must not exceed contact.friction_static = {c.friction_static:g}",
+            )
         _check_range("contact.gamma", c.gamma, 0.0, 0.01, low_open=True)
         _check_range("contact.skin", c.skin, 0.0, 0.5)
         _check_range("contact.slop", c.slop, 0.0, 0.5)
@@ -100,17 +108,23 @@ def validate(scene: Scene) -> None:
         _check_range("contact.neighbour_skin", c.neighbour_skin, 0.0, 2.0, low_open=True)
         soft = c.model == "soft"
         if soft and scene.integrator.method != "respa":
-            raise _fail("integrator.method", scene.integrator.method,
-                        "soft contacts (contact.model = 'soft') need 'respa' (contacts in sub-steps of the contact "
-                        "time, MODEL.md 10); the impulse integrators cannot step them")
+            raise _fail(
+                "integrator.method",
+                scene.integrator.method,
+                "soft contacts (contact.model = 'soft') need 'respa' (contacts in sub-steps of the contact "
+                "time, MODEL.md 10); the impulse integrators cannot step them",
+            )
         if soft and c.rule != "split":
             raise _fail("contact.rule", c.rule, "an impulse rule; with contact.model = 'soft' leave it out")
 
     g = scene.integrator
     _choice("integrator.method", g.method, METHODS)
     if g.method == "respa" and (scene.contact is None or scene.contact.model != "soft"):
-        raise _fail("integrator.method", g.method,
-                    "'respa' is the sub-stepping integrator of soft contacts: set contact.model = 'soft'")
+        raise _fail(
+            "integrator.method",
+            g.method,
+            "'respa' is the sub-stepping integrator of soft contacts: set contact.model = 'soft'",
+        )
     _check_range("integrator.outer_displacement", g.outer_displacement, 0.0, low_open=True)
     _check_range("integrator.outer_dt", g.outer_dt, 0.0, low_open=True)
     _check_range("integrator.closing_displacement", g.closing_displacement, 0.0, low_open=True)
@@ -134,8 +148,11 @@ def validate(scene: Scene) -> None:
     _choice("integrator.field_edge", g.field_edge, ("frozen", "iterate"))
     _check_range("integrator.resolution_steps", g.resolution_steps, 1)
     if g.method == "verlet" and scene.field is not None and any(scene.field.B):
-        raise _fail("integrator.method", g.method,
-                    "velocity Verlet needs B = 0 (Lorentz force is velocity dependent); use 'boris'")
+        raise _fail(
+            "integrator.method",
+            g.method,
+            "velocity Verlet needs B = 0 (Lorentz force is velocity dependent); use 'boris'",
+        )
 
     o = scene.output
     if o.d_tar is not None:

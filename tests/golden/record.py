@@ -24,8 +24,7 @@ GOLDEN = HERE / "golden.npz"
 #: the record frozen before the solver restructure (issue 8), at commit 1f8942f's parent
 BEFORE = HERE / "golden-before.npz"
 
-_CLUSTER_200 = {"particles.count": 200, "particles.sphere_radius": 0.6, "duration": 0.3,
-                "output.d_tar": 1.2}
+_CLUSTER_200 = {"particles.count": 200, "particles.sphere_radius": 0.6, "duration": 0.3, "output.d_tar": 1.2}
 _PAPER_LITERAL = solver.load_setting("paper-literal")
 
 #: name -> (preset, overrides)
@@ -39,25 +38,45 @@ CASES: dict[str, tuple[str, dict]] = {
     "cluster200-E0": ("cluster-impact", {**_CLUSTER_200, "field.E": [0.0, 0.0, 0.0]}),
     "cluster200-E1000": ("cluster-impact", {**_CLUSTER_200, "field.E": [1000.0, 0.0, 0.0]}),
     "cluster200-E1e4": ("cluster-impact", {**_CLUSTER_200, "field.E": [1.0e4, 0.0, 0.0]}),
-    "cluster200-E1e4-B100": ("cluster-impact", {**_CLUSTER_200, "field.E": [1.0e4, 0.0, 0.0],
-                                                "field.B": [0.0, 100.0, 0.0], "duration": 0.15}),
-    "cluster200-paper-literal": ("cluster-impact", {**_CLUSTER_200, **_PAPER_LITERAL,
-                                                    "field.E": [1000.0, 0.0, 0.0], "duration": 0.1}),
-    "cluster200-single-pass": ("cluster-impact", {**_CLUSTER_200, "contact.solver": "single-pass",
-                                                  "field.E": [1000.0, 0.0, 0.0], "duration": 0.1}),
+    "cluster200-E1e4-B100": (
+        "cluster-impact",
+        {**_CLUSTER_200, "field.E": [1.0e4, 0.0, 0.0], "field.B": [0.0, 100.0, 0.0], "duration": 0.15},
+    ),
+    "cluster200-paper-literal": (
+        "cluster-impact",
+        {**_CLUSTER_200, **_PAPER_LITERAL, "field.E": [1000.0, 0.0, 0.0], "duration": 0.1},
+    ),
+    "cluster200-single-pass": (
+        "cluster-impact",
+        {**_CLUSTER_200, "contact.solver": "single-pass", "field.E": [1000.0, 0.0, 0.0], "duration": 0.1},
+    ),
     "gyration-boris": ("gyration", {"integrator.method": "boris", "integrator.dt0": 0.005}),
-    "gyration-euler": ("gyration", {"integrator.method": "euler", "integrator.dt0": 0.001,
-                                    "duration": 0.05}),
+    "gyration-euler": ("gyration", {"integrator.method": "euler", "integrator.dt0": 0.001, "duration": 0.05}),
     "gyration-fixed-phi": ("gyration", {"integrator.method": "fixed-phi", "integrator.dt0": 0.005}),
     "spring-pair-verlet": ("spring-pair", {"integrator.method": "verlet", "integrator.dt0": 0.001}),
     "sliding-euler": ("sliding", {"integrator.method": "euler", "integrator.dt0": 0.0005}),
-    "stack-fixed-phi1": ("stack", {"integrator.method": "fixed-phi", "integrator.phi": 1.0,
-                                   "integrator.dt0": 0.001}),
+    "stack-fixed-phi1": (
+        "stack",
+        {"integrator.method": "fixed-phi", "integrator.phi": 1.0, "integrator.dt0": 0.001},
+    ),
 }
 
-_STEP_KEYS = ("accepted", "rejected", "attempts", "iterations", "force_evaluations", "contacts_max",
-              "impacts", "contact_passes_max", "contact_solves_capped", "max_overlap", "max_penetration",
-              "dt_min", "dt_max", "dt_median")
+_STEP_KEYS = (
+    "accepted",
+    "rejected",
+    "attempts",
+    "iterations",
+    "force_evaluations",
+    "contacts_max",
+    "impacts",
+    "contact_passes_max",
+    "contact_solves_capped",
+    "max_overlap",
+    "max_penetration",
+    "dt_min",
+    "dt_max",
+    "dt_median",
+)
 
 
 def run_case(name: str) -> solver.RunResult:

@@ -48,8 +48,13 @@ CONVERGED_REL = 0.01
 ACCURATE_REL = 0.02
 FLOORS = {"fraction": 0.01, "length": 0.002}
 #: (key, kind): computed for both populations
-FIGURES = (("deposition_fraction", "fraction"), ("thickness", "length"), ("std_x", "length"),
-           ("mean_d", "length"), ("std_d", "length"))
+FIGURES = (
+    ("deposition_fraction", "fraction"),
+    ("thickness", "length"),
+    ("std_x", "length"),
+    ("mean_d", "length"),
+    ("std_d", "length"),
+)
 POPULATIONS = ("all", "deposited")
 SOFT = {"contact.model": "soft", "integrator.method": "respa", "contact.approach_speed": 50.0}
 DT_MAX = 2.5e-3
@@ -65,7 +70,9 @@ def base_overrides(quick: bool, E: float, B: float = 0.0) -> dict:
     out: dict = {"field.E": [E, 0.0, 0.0], "field.B": [0.0, B, 0.0]}
     if quick:
         r = (100 / 1000) ** (1.0 / 3.0)
-        out.update({"particles.count": 100, "particles.sphere_radius": r, "duration": 0.2, "output.d_tar": 2 * r})
+        out.update(
+            {"particles.count": 100, "particles.sphere_radius": r, "duration": 0.2, "output.d_tar": 2 * r}
+        )
     return out
 
 
@@ -150,7 +157,10 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(out, default=float))
     if log:
-        log(f"    ensemble {key}: {out['completed']}/{len(seeds)} done, {out['cpu_seconds_per_run']:.2f} CPU s/run")
+        log(
+            f"    ensemble {key}: {out['completed']}/{len(seeds)} done, "
+            f"{out['cpu_seconds_per_run']:.2f} CPU s/run"
+        )
     return out
 
 
@@ -162,11 +172,20 @@ def compare(a: dict, ref: dict, rel: float) -> dict:
         se = math.hypot(a["se"][k], ref["se"][k]) if math.isfinite(a["se"][k] + ref["se"][k]) else 0.0
         allowed = max(2.0 * se, rel * abs(mr), FLOORS[FIGURE_KINDS[k]])
         diff = ma - mr
-        per[name] = {"difference": diff, "allowed": allowed, "reference": mr, "mean": ma,
-                     "score": abs(diff) / allowed if math.isfinite(diff) else math.inf}
+        per[name] = {
+            "difference": diff,
+            "allowed": allowed,
+            "reference": mr,
+            "mean": ma,
+            "score": abs(diff) / allowed if math.isfinite(diff) else math.inf,
+        }
     worst = max(per, key=lambda n: per[n]["score"])
-    return {"per_figure": per, "score": per[worst]["score"], "worst": worst,
-            "passed": bool(per[worst]["score"] <= 1.0)}
+    return {
+        "per_figure": per,
+        "score": per[worst]["score"],
+        "worst": worst,
+        "passed": bool(per[worst]["score"] <= 1.0),
+    }
 
 
 # --------------------------------------------------------------------------- the study
@@ -182,12 +201,31 @@ def reference(base: dict, cache: Path | None, log=None) -> dict:
         c = ensemble({**base, **soft(m / 2, SUBSTEP / 2)}, cache=cache, log=log)
         step = compare(a, b, CONVERGED_REL)
         stiff = compare(a, c, CONVERGED_REL)
-        tried.append({"max_overlap": m, "substep_fraction": SUBSTEP, "substep_halved": step, "stiffness_4x": stiff,
-                      "converged": step["passed"] and stiff["passed"]})
+        tried.append(
+            {
+                "max_overlap": m,
+                "substep_fraction": SUBSTEP,
+                "substep_halved": step,
+                "stiffness_4x": stiff,
+                "converged": step["passed"] and stiff["passed"],
+            }
+        )
         if step["passed"] and stiff["passed"]:
-            return {"converged": True, "max_overlap": m, "substep_fraction": SUBSTEP, "ensemble": a, "tried": tried}
+            return {
+                "converged": True,
+                "max_overlap": m,
+                "substep_fraction": SUBSTEP,
+                "ensemble": a,
+                "tried": tried,
+            }
         m /= 2
-    return {"converged": False, "max_overlap": m * 2, "substep_fraction": SUBSTEP, "ensemble": c, "tried": tried}
+    return {
+        "converged": False,
+        "max_overlap": m * 2,
+        "substep_fraction": SUBSTEP,
+        "ensemble": c,
+        "tried": tried,
+    }
 
 
 def fields(quick: bool) -> list[tuple[float, float]]:
@@ -198,17 +236,28 @@ def fields(quick: bool) -> list[tuple[float, float]]:
 
 def study(quick: bool = True, cache: Path | None = None, log=print) -> dict:
     """Reference per field, every setting's score and cost, and the cheapest accurate one."""
-    out: dict = {"quick": quick, "fields": [], "criterion": {
-        "converged": f"within max(2 combined SE, {CONVERGED_REL:.0%} relative, floors)",
-        "accurate": f"within max(2 combined SE, {ACCURATE_REL:.0%} relative, floors)",
-        "floors": FLOORS, "seeds": len(SEEDS)}}
+    out: dict = {
+        "quick": quick,
+        "fields": [],
+        "criterion": {
+            "converged": f"within max(2 combined SE, {CONVERGED_REL:.0%} relative, floors)",
+            "accurate": f"within max(2 combined SE, {ACCURATE_REL:.0%} relative, floors)",
+            "floors": FLOORS,
+            "seeds": len(SEEDS),
+        },
+    }
     labels = settings(quick)
     for E, B in fields(quick):
         log(f"  cluster-impact reference at E = {E:g}, B = {B:g}")
         base = base_overrides(quick, E, B)
         ref = reference(base, cache, log)
-        row = {"E": E, "B": B, "reference": {k: v for k, v in ref.items() if k != "ensemble"},
-               "reference_ensemble": ref["ensemble"], "settings": {}}
+        row = {
+            "E": E,
+            "B": B,
+            "reference": {k: v for k, v in ref.items() if k != "ensemble"},
+            "reference_ensemble": ref["ensemble"],
+            "settings": {},
+        }
         m = ref["max_overlap"]
         for label, over in labels.items():
             if over == "softer4":
@@ -217,14 +266,26 @@ def study(quick: bool = True, cache: Path | None = None, log=print) -> dict:
                 over = soft(2 * m, SUBSTEP)
             ens = ensemble({**base, **over}, cache=cache, log=log)
             sc = compare(ens, ref["ensemble"], ACCURATE_REL)
-            row["settings"][label] = {"score": sc["score"], "worst": sc["worst"], "accurate": sc["passed"],
-                                      "cpu_seconds_per_run": ens["cpu_seconds_per_run"],
-                                      "completed": ens["completed"], "per_figure": sc["per_figure"],
-                                      "overrides": over, "reused": ens["reused"]}
+            row["settings"][label] = {
+                "score": sc["score"],
+                "worst": sc["worst"],
+                "accurate": sc["passed"],
+                "cpu_seconds_per_run": ens["cpu_seconds_per_run"],
+                "completed": ens["completed"],
+                "per_figure": sc["per_figure"],
+                "overrides": over,
+                "reused": ens["reused"],
+            }
         row["settings"]["soft reference"] = {
-            "score": 0.0, "worst": "-", "accurate": True, "completed": ref["ensemble"]["completed"],
-            "cpu_seconds_per_run": ref["ensemble"]["cpu_seconds_per_run"], "per_figure": {},
-            "overrides": soft(m, SUBSTEP), "reused": ref["ensemble"]["reused"]}
+            "score": 0.0,
+            "worst": "-",
+            "accurate": True,
+            "completed": ref["ensemble"]["completed"],
+            "cpu_seconds_per_run": ref["ensemble"]["cpu_seconds_per_run"],
+            "per_figure": {},
+            "overrides": soft(m, SUBSTEP),
+            "reused": ref["ensemble"]["reused"],
+        }
         out["fields"].append(row)
     out["cheapest_accurate"] = cheapest_accurate(out)
     return out
@@ -266,8 +327,10 @@ def chart(out: dict, path: Path) -> Path:
     ax.set_ylabel("CPU seconds per run (one core)")
     size = "100 particles, 0.2 s" if out["quick"] else "1000 particles, 1 s"
     fields_txt = ", ".join(f"E={f['E']:g}" + (f" B={f['B']:g}" if f["B"] else "") for f in out["fields"])
-    ax.set_title(f"cluster-impact work-precision ({size}; {fields_txt}; {out['criterion']['seeds']} seeds)",
-                 fontsize=10)
+    ax.set_title(
+        f"cluster-impact work-precision ({size}; {fields_txt}; {out['criterion']['seeds']} seeds)",
+        fontsize=10,
+    )
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     path = Path(path)
