@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A single-node Slurm (Debian 12's Slurm 22.05, no systemd, no cgroups, no slurmdbd) for
-# tests and CI, following shared/NOTES.md ("Slurm").
+# tests and CI; see the README section "Running on a cluster".
 #
 #   slurm/local-cluster.sh start [--yes]   install (apt) if needed, configure, start munge,
 #                                          slurmctld and slurmd; a no-op when they are up

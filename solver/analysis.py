@@ -1,7 +1,7 @@
 """Each preset's own quantities, from the run's traces, against the closed forms.
 
 ``scene.analysis`` names the analysis: ``sliding`` (8.1), ``spring-pair`` (8.2),
-``gyration`` (8.3), ``head-on`` (8.4), ``impact`` (a wall impact, MODEL.md 3
+``gyration`` (8.3), ``head-on`` (8.4), ``impact`` (a wall impact, docs/model.md §3
 failure 2). Errors are relative unless named otherwise.
 """
 
@@ -20,7 +20,7 @@ def stop_time(t: np.ndarray, v_along: np.ndarray, v0: float) -> float | None:
     ``v_along`` is the velocity projected on its direction at ``t[0]`` (speed ``v0``).
     A friction stop (a stick) sets the velocity to exactly zero at the end of a step, so
     the stop lies inside the step before the first stopped sample: it is extrapolated
-    from the last two sliding samples (exact for a constant deceleration, MODEL.md 8.1,
+    from the last two sliding samples (exact for a constant deceleration, docs/model.md §8.1,
     second-order for the curved u(t) of 8.2), clamped between the last sliding and the
     first stopped sample. Where the velocity changes sign instead (friction flips with the
     motion, or a stuck spring pair's first sample creeps back at 1e-9..1e-5 v0) the same

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from .scene import load_setting
 
-#: the paper's scheme taken literally (MODEL.md 3 and 4): the named setting
+#: the paper's scheme taken literally (docs/model.md §3 and 4): the named setting
 PAPER_LITERAL = load_setting("paper-literal")
 
 _WARM_CODE = """

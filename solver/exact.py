@@ -1,4 +1,4 @@
-"""Closed-form solutions of the verification scenes [MODEL.md 8].
+"""Closed-form solutions of the verification scenes [docs/model.md §8].
 
 Pure functions of floats and arrays, no project imports: the solver's analyses and
 the ``verify`` package check the numerics against these.
@@ -105,5 +105,5 @@ def head_on(m_i: float, m_j: float, u_i: float, u_j: float, e: float) -> dict[st
 
 
 def restitution(dv: float, e0: float, e_min: float, v_star: float) -> float:
-    """e = max(e0 (1 - dv/v_star), e_min) [MODEL.md 3] (readable duplicate for checks)."""
+    """e = max(e0 (1 - dv/v_star), e_min) [docs/model.md §3] (readable duplicate for checks)."""
     return max(e0 * (1.0 - abs(dv) / v_star), e_min)

@@ -1,4 +1,4 @@
-"""Figures of merit [MODEL.md 6], cheap to recompute from final positions.
+"""Figures of merit [docs/model.md §6], cheap to recompute from final positions.
 
 For a population (the particles that remain, or the deposited ones) with positions
 (x, y, z), masses m, d = sqrt(y^2 + z^2) the radial distance from the target axis:

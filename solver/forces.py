@@ -1,4 +1,4 @@
-"""The smooth force of a scene: the explicit sum of the terms it switches on [MODEL.md 2].
+"""The smooth force of a scene: the explicit sum of the terms it switches on [docs/model.md §2].
 
     F_i = F_i^nf (near field, augmentation, spring) + q_i (E + v_i x B) + F_i^wall-penalty
 
@@ -72,7 +72,7 @@ class ForceModel:
             force(R, V, mask, F)
 
     def energies(self, state: State) -> dict[str, float]:
-        """Potential energies (J) of the switched-on terms by ledger column [MODEL.md 9]."""
+        """Potential energies (J) of the switched-on terms by ledger column [docs/model.md §9]."""
         out = dict.fromkeys(LEDGER_COLUMNS, 0.0)
         for column, energy in self._energies:
             out[column] += energy(self.scene, state)

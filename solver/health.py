@@ -10,7 +10,7 @@ never reported as done, and a sweep records a ``failed`` row.
 Three measures, each against a limit far beyond what an ordinary run reaches:
 
 * **Energy drift** ``drift_max / E_avail`` (the ledger's largest |total - work - E0|,
-  MODEL.md 9) above :data:`DRIFT_LIMIT` (second-order or implicit methods) or
+  docs/model.md §9) above :data:`DRIFT_LIMIT` (second-order or implicit methods) or
   :data:`DRIFT_LIMIT_FIRST_ORDER` (``euler``, whose energy grows by design).
 * **Wall penetration** (largest over the run, in radii) above :data:`PENETRATION_LIMIT`.
 * **Kinetic energy** (largest ledger row, and the final state) above :data:`ENERGY_LIMIT`

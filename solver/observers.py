@@ -1,10 +1,10 @@
-"""What a run records, one observer each [MODEL.md 3, 4, 6, 9].
+"""What a run records, one observer each [docs/model.md §3, 4, 6, 9].
 
 The step loop calls them in a fixed order after every accepted step (``solver/run.py``):
 
 * :class:`StepStatistics`: step sizes, contacts, solver passes, overlaps, penetration;
 * :class:`EnergyLedger`: kinetic and potential energies every ``ledger_every`` steps,
-  the work of the contacts and the energy of removed particles (MODEL.md 9);
+  the work of the contacts and the energy of removed particles (docs/model.md §9);
 * :class:`Recorder`: snapshots every ``snapshot_every`` steps and the traces of the
   particles named in ``output.trace``;
 * :class:`FrictionStops`: the friction stops (duration, steps) the coarse-step
@@ -103,7 +103,7 @@ class StepStatistics:
 class EnergyLedger:
     """Rows (t, kinetic, near_field, spring, field, contact, total, work_contact,
     energy_removed) in J; total + dissipated work is constant up to the time
-    discretisation error (MODEL.md 9). ``contact``: the energy stored in contact springs
+    discretisation error (docs/model.md §9). ``contact``: the energy stored in contact springs
     (the wall penalty; with soft contacts their normal and tangential springs, from
     ``stored``); ``work_contact``: the work of the contacts that is not stored, i.e. minus
     what restitution, friction and dashpots dissipated."""

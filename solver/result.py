@@ -1,4 +1,4 @@
-"""The result of a run [MODEL.md 6, 9]: :class:`RunResult` and how it is assembled.
+"""The result of a run [docs/model.md §6, 9]: :class:`RunResult` and how it is assembled.
 
 Figures of merit for both populations (the particles that remain, the deposited ones),
 the ledger, step statistics, overlaps, timings, warnings (coarse steps), traces and
@@ -106,7 +106,7 @@ def default_d_tar(scene: Scene, state: State) -> float:
 
 
 def coarse_step_warnings(scene: Scene, state: State, stops: list, order: int, adaptive: bool) -> list[str]:
-    """Warnings that the step is too coarse for the physics it resolved [MODEL.md 4].
+    """Warnings that the step is too coarse for the physics it resolved [docs/model.md §4].
 
     A friction stop taking N steps puts its slide distance off by about 100 / N^order %
     (order 2: the trapezoidal rule, Verlet, Boris; order 1: Euler, backward Euler, the
@@ -150,7 +150,7 @@ def coarse_step_warnings(scene: Scene, state: State, stops: list, order: int, ad
 
 
 def populations(scene: Scene, state: State, initial_count: int, removed: int) -> tuple[dict, dict]:
-    """Figures of merit of the remaining and of the deposited particles [MODEL.md 6]."""
+    """Figures of merit of the remaining and of the deposited particles [docs/model.md §6]."""
     positions = state.R.T
     d_tar = default_d_tar(scene, state)
     fom = figures_of_merit(positions, state.mass, d_tar, initial_count, removed)

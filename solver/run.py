@@ -1,4 +1,4 @@
-"""The step loop: one fixed, readable order per step [MODEL.md 3, 4, 5].
+"""The step loop: one fixed, readable order per step [docs/model.md §3, 4, 5].
 
 Every step, from the accepted state (t, R, V) with its smooth force F^L:
 
@@ -147,7 +147,7 @@ def run(scene: Scene, progress: bool = False) -> RunResult:
 
 
 def _remove_outside(scene: Scene, state, removed_ids: list[int], ledger: EnergyLedger) -> bool:
-    """Remove the particles farther than window/2 from the target axis [MODEL.md 6];
+    """Remove the particles farther than window/2 from the target axis [docs/model.md §6];
     their energy is booked as removed. True if any left."""
     half = 0.5 * scene.wall.window
     keep = (np.abs(state.R[1]) <= half) & (np.abs(state.R[2]) <= half)

@@ -1,4 +1,4 @@
-"""Particle state and its initial generation [MODEL.md 1, 7].
+"""Particle state and its initial generation [docs/model.md §1, 7].
 
 Shapes: R, V are (3, N) float64 (rows x, y, z), radius, mass, inv_mass and
 charge (N,), ids (N,) int64 the particle's index in the scene as generated

@@ -1,4 +1,4 @@
-"""The registry of physics terms [MODEL.md 2, 3, 9]: one list drives the scene's term
+"""The registry of physics terms [docs/model.md §2, 3, 9]: one list drives the scene's term
 names, the smooth force sum and the energy ledger.
 
 Each :class:`Term` says when a scene switches it on (``enabled``), how to build its
@@ -41,7 +41,7 @@ class Term:
 
 def _pair_force(scene: Scene, state: State) -> Force:
     law = scene.near_field
-    # the reference exponents get the pow-free kernel (MODEL.md 2: beta1 = 1, beta2 = 2)
+    # the reference exponents get the pow-free kernel (docs/model.md §2: beta1 = 1, beta2 = 2)
     if law.beta1 == 1.0 and law.beta2 == 2.0:
         a1, a2 = law.alpha1, law.alpha2
 
@@ -105,7 +105,7 @@ def _spring_energy(scene: Scene, state: State) -> float:
 
 
 def field_region_start(scene: Scene) -> float:
-    """x where the E region begins (m; -inf: E everywhere) [MODEL.md 7]."""
+    """x where the E region begins (m; -inf: E everywhere) [docs/model.md §7]."""
     f = scene.field
     if f is None or not any(f.E) or f.E_from_x is None:
         return -np.inf

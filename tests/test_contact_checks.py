@@ -72,7 +72,7 @@ def test_coarse_step_warning_fires_and_recommended_dt_passes():
 
 
 def test_step_limits_resolve_the_stop_by_themselves():
-    # MODEL.md 10: the coarse-step warning turned into a limit. With the default settings
+    # docs/model.md §10: the coarse-step warning turned into a limit. With the default settings
     # the same slide takes the 17 steps the warning asked for, and is right; the limits act
     # only while it slides (afterwards the step grows back to dt_max).
     r = run("sliding", **{"field.E": [1e4, 0, 0], "duration": 0.05})

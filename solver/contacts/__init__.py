@@ -1,10 +1,10 @@
-"""Contact models [MODEL.md 3, 4]: chosen once from the scene by ``contact.rule``.
+"""Contact models [docs/model.md §3, 4]: chosen once from the scene by ``contact.rule``.
 
 * ``split`` (default): :class:`~solver.contacts.split.SplitImpulses`, predictive
   detection, impulsive and load-bearing phases solved by sequential impulses;
 * ``paper``: :class:`~solver.contacts.paper.PaperImpulses`, the paper's rule literally;
 * ``contact.model = "soft"``: :class:`~solver.contacts.soft.SoftContacts`, regularised
-  spheres stepped in sub-steps by the ``respa`` integrator (MODEL.md 10).
+  spheres stepped in sub-steps by the ``respa`` integrator (docs/model.md §10).
 
 Every model offers the calls of :class:`~solver.contacts.base.ContactModel`; a scene
 without contacts (no ``[contact]`` table, or neither kind on) gets ``None``.

@@ -1,4 +1,4 @@
-"""The contact-model interface [MODEL.md 3, 4, 10].
+"""The contact-model interface [docs/model.md §3, 4, 10].
 
 A contact model is chosen once from the scene (``contact.rule``; ``solver/contacts``
 maps the name to the class) and the step loop talks to it through four calls:
@@ -14,8 +14,8 @@ maps the name to the class) and the step loop talks to it through four calls:
 
 Impulse models (the split rule, the paper's rule) return per-particle impulses that the
 integrator applies: J_imp (3, N) streams as a velocity jump, J_load (3, N) enters like a
-force with weight phi (MODEL.md 4). A model of another kind (soft contacts with
-sub-stepping, MODEL.md 10) is a new module with the same four calls and a force in
+force with weight phi (docs/model.md §4). A model of another kind (soft contacts with
+sub-stepping, docs/model.md §10) is a new module with the same four calls and a force in
 place of the impulses, not a branch inside these.
 """
 

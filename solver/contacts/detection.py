@@ -1,4 +1,4 @@
-"""Contact candidates [MODEL.md 3]: which pairs and wall contacts a step must consider.
+"""Contact candidates [docs/model.md §3]: which pairs and wall contacts a step must consider.
 
 Predictive: a pair is a candidate when its gap may close within the step,
 gap <= max(c, c + A dt, 0) dt + skin (c the closing speed, A the relative smooth push),

@@ -1,4 +1,4 @@
-"""What a contact remembers from one accepted step to the next [MODEL.md 3].
+"""What a contact remembers from one accepted step to the next [docs/model.md §3].
 
 Contacts are keyed by the pair's particle ids (stable across removals):
 key = id_i * base + id_j, with id_j = base - 1 for the wall. The memory is kept sorted

@@ -1,9 +1,9 @@
-"""The paper's impulse rule taken literally [MODEL.md 3], kept for comparison.
+"""The paper's impulse rule taken literally [docs/model.md §3], kept for comparison.
 
 Geometric detection (touching and approaching), one pass from the start state, the
 impulse P = mu_red ((1 + e) c + A delta_t) with delta_t = gamma dt, and the stick test
 against mu_s in every step (``kernels.impulses.paper_impulses``). The whole impulse is
-handed to the integrator as J_imp. It fails the checks of MODEL.md 3 (resting loads,
+handed to the integrator as J_imp. It fails the checks of docs/model.md §3 (resting loads,
 stacks, stick decided every step): the verification report shows where.
 """
 

@@ -1,4 +1,4 @@
-"""Soft contacts with sub-stepping [MODEL.md 10] (``contact.model = "soft"``).
+"""Soft contacts with sub-stepping [docs/model.md §10] (``contact.model = "soft"``).
 
 Regularised spheres: a linear spring-dashpot normal force, clipped at zero, whose damping
 gives the restitution law's e at the contact's approach speed (frozen when it begins),
@@ -390,7 +390,7 @@ class SoftContacts:
         return float(largest), float(mean), int(count)
 
     def describe(self) -> dict:
-        """What the run reports about its contact model (MODEL.md 10)."""
+        """What the run reports about its contact model (docs/model.md §10)."""
         a = self.law
         rest = self.restitution
         zeta_min = laws.damping_ratio(rest.e_min if not rest.constant else rest.e0)

@@ -1,4 +1,4 @@
-"""The split contact rule [MODEL.md 3, 4]: impulsive and load-bearing impulses.
+"""The split contact rule [docs/model.md §3, 4]: impulsive and load-bearing impulses.
 
 From the state at the start of the step ("collide, then stream"):
 
@@ -11,7 +11,7 @@ From the state at the start of the step ("collide, then stream"):
    meets its target -> v+ = v^L + J_imp/m (what streams);
 4. the load phase: the same passes on v+ + dt F^L/m, warm-started from the previous
    step -> J_load, the impulse that carries the smooth push over the step; it enters the
-   velocity update like a force (MODEL.md 4); a kinetic slide that stops within the
+   velocity update like a force (docs/model.md §4); a kinetic slide that stops within the
    step is located there and the static test applied from the stop on;
 5. re-detection: pairs that the solved motion would bring into contact are added and
    the set is solved again, warm-started, until none is added (at most ``MAX_ROUNDS``):
@@ -156,7 +156,7 @@ class SplitImpulses:
         return out
 
     def _locate_stops(self, state: State, dt: float, solved: ContactSet) -> np.ndarray:
-        """Stops within the step (MODEL.md 3 failure 3): a kinetic slide whose slip reverses
+        """Stops within the step (docs/model.md §3 failure 3): a kinetic slide whose slip reverses
         within the step stopped at a fraction s of it (``kernels.friction.stop_fractions``);
         from there static friction holds if the tangential push is below mu_s P. For
         constant forces over the step that is the cone |T| <= (s mu_d + (1 - s) mu_s) P on

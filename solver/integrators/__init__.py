@@ -1,4 +1,4 @@
-"""Integrators [MODEL.md 4, 5], chosen once from ``integrator.method``.
+"""Integrators [docs/model.md §4, 5], chosen once from ``integrator.method``.
 
 =============  ====================================================  ========
 method         scheme                                                step

@@ -23,7 +23,7 @@ class Attempt:
     smooth force at the end state, when the method evaluated it there with the final
     positions (kick-drift-kick methods; the step loop then reuses it). ``K``: the last
     fixed-point iteration, ``err_1``/``err``: the error measure after the first and the
-    last one (MODEL.md 4), ``converged``: whether the attempt can be accepted.
+    last one (docs/model.md §4), ``converged``: whether the attempt can be accepted.
     ``contact_work``: the work of contact forces that act as forces (soft contacts).
     """
 

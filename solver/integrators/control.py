@@ -1,4 +1,4 @@
-"""Step-size control [MODEL.md 4]: the step factor Phi_K, accept or reject, floors.
+"""Step-size control [docs/model.md §4]: the step factor Phi_K, accept or reject, floors.
 
 Fixed-step methods take dt0 every step (the last one shortened to end at the duration).
 The adaptive phi-rule grows and shrinks the step with Phi_K:
@@ -14,7 +14,7 @@ The adaptive phi-rule grows and shrinks the step with Phi_K:
 A rejection past ``max_rejections`` in a row, or a step below ``dt_min``, ends the run
 with a :class:`SimulationError` saying when and why.
 
-Physical step limits (``integrator.step_limits``, adaptive phi-rule only, MODEL.md 10):
+Physical step limits (``integrator.step_limits``, adaptive phi-rule only, docs/model.md §10):
 the controller watches only the fixed point, so on top of it an accepted attempt must
 not move a closing contact by more than ``closing_displacement`` radii relative to its
 partner (dt <= closing_displacement / max(c / a)), and a friction stop must take the
@@ -36,7 +36,7 @@ LIMIT_MARGIN = 0.8
 
 
 def step_factor(g: Integrator, K: int, err_1: float, err_K: float, converged: bool) -> float:
-    """Phi_K of MODEL.md 4: the next step (accepted) or the retry (rejected) over dt."""
+    """Phi_K of docs/model.md §4: the next step (accepted) or the retry (rejected) over dt."""
     p, kd = g.p, g.k_desired
     if not (math.isfinite(err_K) and math.isfinite(err_1)) or err_1 <= 0.0:
         return g.growth_max if converged else min(0.1, g.reject_shrink)

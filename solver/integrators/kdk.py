@@ -1,4 +1,4 @@
-"""Kick-drift-kick integrators [MODEL.md 5]: velocity Verlet and the Boris pusher.
+"""Kick-drift-kick integrators [docs/model.md §5]: velocity Verlet and the Boris pusher.
 
 With h = dt/2, from the accepted state with force F^L (contacts first: v+ = v^L + J_imp/m,
 the load impulse J_load split over the two kicks like a force):

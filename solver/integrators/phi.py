@@ -1,4 +1,4 @@
-"""The generalized trapezoidal (phi) rule with fixed-point iteration [MODEL.md 4].
+"""The generalized trapezoidal (phi) rule with fixed-point iteration [docs/model.md §4].
 
 From step L to L+1, smooth forces implicit with weight phi, contact impulses explicit:
 
@@ -56,7 +56,7 @@ class PhiRule:
     @property
     def order(self) -> int:
         """Order of accuracy with friction and loads: 2 only for the trapezoidal rule with
-        the split entry (MODEL.md 4: the paper's entry makes the slide error first order)."""
+        the split entry (docs/model.md §4: the paper's entry makes the slide error first order)."""
         return 2 if self.phi == 0.5 and self.g.impulse_entry == "split" else 1
 
     def attempt(

@@ -1,4 +1,4 @@
-"""Multiple time stepping for soft contacts (``respa``) [MODEL.md 10].
+"""Multiple time stepping for soft contacts (``respa``) [docs/model.md §10].
 
 r-RESPA (Tuckerman, Berne and Martyna 1992) with two levels. The slow forces (the near
 field, its augmentation, springs) act at the outer step dt; the fast ones (soft pair and
@@ -14,7 +14,7 @@ changes on the scale of the gaps), and by ``outer_dt`` (1e-4 s: an outer kick is
 velocity jump F_slow dt / (2m) that resting contacts must absorb; at 2.5e-3 s the near
 field kicked deposits and a spring slid a pair that static friction must hold). q E is
 in the sub-steps because a force that presses particles into their contacts must be
-(MODEL.md 10: in an outer kick it kicked the deposit off the wall every step).
+(docs/model.md §10: in an outer kick it kicked the deposit off the wall every step).
 """
 
 from __future__ import annotations

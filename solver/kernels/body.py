@@ -27,7 +27,7 @@ _spring_potential = law(near_field.spring_potential)
 
 @jit
 def field_mask(R, x_from, mask):
-    """mask[i] = 1.0 where x_i >= x_from (inside the E region), else 0.0 [MODEL.md 7]."""
+    """mask[i] = 1.0 where x_i >= x_from (inside the E region), else 0.0 [docs/model.md §7]."""
     x = R[0]
     for i in range(x.size):
         mask[i] = _in_field_region(x[i], x_from)
@@ -35,7 +35,7 @@ def field_mask(R, x_from, mask):
 
 @jit
 def electric_force(charge, mask, ex, ey, ez, F):
-    """F_i += q_i E mask_i: the electric part of q (E + v x B) [MODEL.md 2]."""
+    """F_i += q_i E mask_i: the electric part of q (E + v x B) [docs/model.md §2]."""
     for i in range(charge.size):
         fx, fy, fz = _electric_force(charge[i], mask[i], ex, ey, ez)
         F[0, i] += fx
@@ -45,7 +45,7 @@ def electric_force(charge, mask, ex, ey, ez, F):
 
 @jit
 def magnetic_force(charge, V, bx, by, bz, F):
-    """F_i += q_i v_i x B (uniform B) [MODEL.md 2]."""
+    """F_i += q_i v_i x B (uniform B) [docs/model.md §2]."""
     for i in range(charge.size):
         fx, fy, fz = _magnetic_force(charge[i], V[0, i], V[1, i], V[2, i], bx, by, bz)
         F[0, i] += fx
@@ -82,7 +82,7 @@ def wall_penalty_energy(R, radius, wall_x, facing, stiffness, exponent):
 
 @jit
 def spring_forces(pair_i, pair_j, rest_length, stiffness, R, F):
-    """Linear springs k (d - L0) n_ij on i and the opposite on j [MODEL.md 2, 8.2]."""
+    """Linear springs k (d - L0) n_ij on i and the opposite on j [docs/model.md §2, 8.2]."""
     for k in range(pair_i.size):
         i = pair_i[k]
         j = pair_j[k]
@@ -112,7 +112,7 @@ def spring_energy(pair_i, pair_j, rest_length, stiffness, R):
 
 @jit
 def electric_energy(R, charge, ex, ey, ez, x_from):
-    """Field potential -q E . (r - r_edge) inside the region x >= x_from, 0 outside [MODEL.md 9].
+    """Field potential -q E . (r - r_edge) inside the region x >= x_from, 0 outside [docs/model.md §9].
 
     Continuous at the edge for E along x (the region's normal); with ``x_from = -inf``
     (E everywhere) it is -q E . r.

@@ -1,4 +1,4 @@
-"""Contact detection kernels [MODEL.md 3]: a hashed cell list and contact geometry.
+"""Contact detection kernels [docs/model.md §3]: a hashed cell list and contact geometry.
 
 Conventions (``solver/laws/contact.py``): for contact k between particles i = ci[k]
 and j = cj[k] (j = -1: the wall), n_k points from i to j (into the wall); the closing

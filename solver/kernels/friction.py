@@ -1,4 +1,4 @@
-"""Friction state of the split contact rule [MODEL.md 3 failures 1 and 3], as kernels.
+"""Friction state of the split contact rule [docs/model.md §3 failures 1 and 3], as kernels.
 
 A contact's friction coefficient is fixed for the step (so the Gauss-Seidel passes
 converge): mu_s for a contact that stuck in the previous step, mu_d for one that was
@@ -256,7 +256,7 @@ def step_limit_measures(
 ):
     """(largest closing rate c/a (1/s) of the closing contacts, the largest step (s) that
     resolves every slide's stop by the steps it needs) for the impulse model's physical
-    step limits [MODEL.md 10]. A sliding contact with slip speed w and load-bearing normal
+    step limits [docs/model.md §10]. A sliding contact with slip speed w and load-bearing normal
     impulse P over dt (``pn_total``: the load phase's; an impact's impulse acts at once, not
     over the slide) decelerates at mu P / (mu_red dt): it stops after T = w mu_red dt /
     (mu P), having slid w T / 2 more than the ``slid`` (m) so far. A slide is judged by its

@@ -1,4 +1,4 @@
-"""Impulse kernels of the contact rules [MODEL.md 3, 4]: targets, sequential impulses.
+"""Impulse kernels of the contact rules [docs/model.md §3, 4]: targets, sequential impulses.
 
 Conventions (``solver/laws/contact.py``): for contact k between particles i = ci[k]
 and j = cj[k] (j = -1: the wall), n_k points from i to j (into the wall); the closing
@@ -44,7 +44,7 @@ def contact_targets(
     impact,
     e_used,
 ):
-    """Target closing speed of each contact for the split rule [MODEL.md 3, 4].
+    """Target closing speed of each contact for the split rule [docs/model.md §3, 4].
 
     * touching (gap <= skin) and closing at the (frozen) approach speed c_ref > 0:
       an impact; the target is -bounce, the rebound e c_ref that survives the push
@@ -177,7 +177,7 @@ def sequential_impulses(
 def paper_impulses(
     ci, cj, nrm, gap, closing, push, mu_red, R, V, A, inv_mass, dt_collision, e0, e_min, v_star, mu_s, mu_d, J
 ):
-    """The paper's rule taken literally [MODEL.md 3]: one pass from the start state.
+    """The paper's rule taken literally [docs/model.md §3]: one pass from the start state.
 
     Contact when the spheres touch (gap <= 0) and approach; P = mu_red ((1+e) c +
     A delta_t); stick when |J_stick| <= mu_s P with J_stick = mu_red (w + dA_t

@@ -1,4 +1,4 @@
-"""Per-particle update kernels of the integrators [MODEL.md 4, 5].
+"""Per-particle update kernels of the integrators [docs/model.md §4, 5].
 
 Shapes: R, V, F, W (3, N); inv_mass (N,). Units: m, m/s, N, s.
 """

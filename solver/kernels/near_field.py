@@ -1,4 +1,4 @@
-"""All-pairs near-field kernels for the pair law of MODEL.md section 2.
+"""All-pairs near-field kernels for the pair law of docs/model.md §2.
 
 Force on particle i (N particles, positions as three float64 arrays of shape (N,))::
 
@@ -7,7 +7,7 @@ Force on particle i (N particles, positions as three float64 arrays of shape (N,
 
 A positive bracket pulls i towards j. Every pair is evaluated once (Newton's third
 law: the pair adds +f to i and -f to j). The force kernels ADD into fx, fy, fz (shape
-(N,)); they never zero them. Units are the model's (N for forces, MODEL.md).
+(N,)); they never zero them. Units are the model's (N for forces, docs/model.md).
 
 Vectorisation notes (checked with ``near_field_b12.inspect_asm``, with
 ``SOLVER_NO_JIT_CACHE=1`` because inspection is disabled for cached code):

@@ -1,4 +1,4 @@
-"""Sub-step kernels of the soft contact model [MODEL.md 10].
+"""Sub-step kernels of the soft contact model [docs/model.md §10].
 
 One call advances the particles by up to ``n`` velocity-Verlet sub-steps of length h
 under the fast forces: soft pair contacts over a Verlet neighbour list, soft wall

@@ -1,4 +1,4 @@
-"""Pure pointwise physical laws (MODEL.md sections 2, 3 and 9).
+"""Pure pointwise physical laws (docs/model.md §2, 3 and 9).
 
 Each function is one formula of one particle or one pair, with scalar arguments, in
 plain Python: tests call it as it is, and the numba kernels call its compiled form,

@@ -1,4 +1,4 @@
-"""Impulsive contact laws [MODEL.md 3]: restitution, normal impulse, stick/slip.
+"""Impulsive contact laws [docs/model.md §3]: restitution, normal impulse, stick/slip.
 
 Conventions: n points from i to j (for the wall, from the particle into the wall);
 the closing speed c = (v_i - v_j) . n is positive when the pair approaches; the
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 
 def restitution(dv: float, e0: float, e_min: float, v_star: float) -> float:
-    """e = max(e0 (1 - dv/v_star), e_min) with dv = |u_j - u_i| (m/s) [MODEL.md 3].
+    """e = max(e0 (1 - dv/v_star), e_min) with dv = |u_j - u_i| (m/s) [docs/model.md §3].
 
     A constant coefficient is e0 with v_star = inf (and e_min <= e0).
     """
@@ -61,7 +61,7 @@ def paper_normal_impulse(c: float, a_push: float, mu_red: float, e: float, dt_co
 def load_carrying_impulse(
     c: float, a_push: float, mu_red: float, e: float, dt: float, dt_collision: float
 ) -> float:
-    """Impulse that carries a resting load [MODEL.md 3, failure 1], clipped at 0.
+    """Impulse that carries a resting load [docs/model.md §3, failure 1], clipped at 0.
 
     P = mu_red (c + A dt + max(0, e c - A (dt - delta_t))): the paper's impulse when the
     rebound e c outlasts the push over the rest of the step, otherwise the pair ends
@@ -75,13 +75,13 @@ def bounce_speed(c: float, a_push: float, e: float, dt: float, dt_collision: flo
     """Separation speed (m/s) an impact leaves after the push has acted over the step.
 
     max(0, e c - max(A, 0) (dt - delta_t)): the part of the rebound that survives
-    (the ``split`` rule's impulsive target, -bounce_speed, MODEL.md 4).
+    (the ``split`` rule's impulsive target, -bounce_speed, docs/model.md §4).
     """
     return max(0.0, e * c - max(a_push, 0.0) * (dt - dt_collision))
 
 
 def sticks(stick_impulse: float, normal_impulse: float, mu: float) -> bool:
-    """The static test of MODEL.md 3: the pair sticks when |J_stick| <= mu |J_n|."""
+    """The static test of docs/model.md §3: the pair sticks when |J_stick| <= mu |J_n|."""
     return stick_impulse <= mu * normal_impulse
 
 
@@ -89,7 +89,7 @@ def stick_or_slip(jt: float, jn: float, mu_static: float, mu_dynamic: float, sli
     """Tangential impulse magnitude (N s) given the stick impulse jt and normal jn.
 
     Sticks (returns jt) when jt <= mu jn with mu = mu_s, or mu_d for a contact that is
-    already sliding (kinetic until it stops, MODEL.md 3 failure 3); otherwise slips
+    already sliding (kinetic until it stops, docs/model.md §3 failure 3); otherwise slips
     with mu_d |jn|.
     """
     mu = mu_dynamic if sliding else mu_static

@@ -1,4 +1,4 @@
-"""Environment force [MODEL.md 2]: F = q (E + v x B), E only inside its region."""
+"""Environment force [docs/model.md §2]: F = q (E + v x B), E only inside its region."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 
 def in_field_region(x: float, x_from: float) -> float:
-    """1.0 where the E region (x >= x_from) holds the point, else 0.0 [MODEL.md 7]."""
+    """1.0 where the E region (x >= x_from) holds the point, else 0.0 [docs/model.md §7]."""
     return 1.0 if x >= x_from else 0.0
 
 
@@ -35,7 +35,7 @@ def electric_potential(
     q: float, x: float, y: float, z: float, ex: float, ey: float, ez: float, x_from: float
 ) -> float:
     """Field potential (J) -q E . (r - r_edge) inside the region x >= x_from, 0 outside
-    [MODEL.md 9]; continuous at the edge for E along x. ``x_from = -inf``: -q E . r."""
+    [docs/model.md §9]; continuous at the edge for E along x. ``x_from = -inf``: -q E . r."""
     if x < x_from:
         return 0.0
     dx = x - x_from if math.isfinite(x_from) else x

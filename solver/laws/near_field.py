@@ -1,4 +1,4 @@
-"""Near-field pair law and linear spring [MODEL.md 2], with their potentials [9].
+"""Near-field pair law and linear spring [docs/model.md §2], with their potentials [9].
 
 Two forms of the pair law: the signed magnitude ``pair_force(d)`` along n_ij, and the
 coefficient forms ``pair_coefficient*(r2)`` with F_i = s (r_j - r_i), as functions of
@@ -56,7 +56,7 @@ def pair_potential(d: float, alpha1: float, beta1: float, alpha2: float, beta2: 
 
 def augment_coefficient(d: float, alpha_a: float, beta_a: float) -> float:
     """s with F_i = s (r_j - r_i) for the short-range augmentation alpha_a d^beta_a n_ij
-    [MODEL.md 2, paper 3.3], applied only where d <= (a_i + a_j) delta_a."""
+    [docs/model.md §2, paper 3.3], applied only where d <= (a_i + a_j) delta_a."""
     return alpha_a * d ** (beta_a - 1.0)
 
 
@@ -72,7 +72,7 @@ def augment_potential(d: float, d_cut: float, alpha_a: float, beta_a: float) -> 
 
 
 def spring_force(d: float, stiffness: float, rest_length: float) -> float:
-    """k (d - L0) (N) along n_ij: a stretched spring pulls i towards j [MODEL.md 8.2]."""
+    """k (d - L0) (N) along n_ij: a stretched spring pulls i towards j [docs/model.md §8.2]."""
     return stiffness * (d - rest_length)
 
 

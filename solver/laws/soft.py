@@ -1,4 +1,4 @@
-"""Soft contacts [MODEL.md 10]: a linear spring-dashpot normal force with its damping
+"""Soft contacts [docs/model.md §10]: a linear spring-dashpot normal force with its damping
 chosen to give the restitution law's e, and Cundall-Strack friction.
 
 Normal, for an overlap delta > 0 (pair: a_i + a_j - d; wall: the sphere's penetration)
@@ -82,7 +82,7 @@ def unclipped_damping_ratio(e: float) -> float:
 
 def stiffness_for_overlap(m_eff: float, approach_speed: float, max_overlap: float) -> float:
     """k_n (N/m) at which an undamped impact at ``approach_speed`` (m/s) reaches the overlap
-    ``max_overlap`` (m): k_n = m_eff (v / delta_max)^2 [MODEL.md 10]."""
+    ``max_overlap`` (m): k_n = m_eff (v / delta_max)^2 [docs/model.md §10]."""
     return m_eff * (approach_speed / max_overlap) ** 2
 
 

@@ -1,4 +1,4 @@
-"""The wall [MODEL.md 2, 3]: the gap a contact sees and the penalty's backstop.
+"""The wall [docs/model.md §2, 3]: the gap a contact sees and the penalty's backstop.
 
 The wall is the plane x = wall_x with the domain on the side ``facing`` (-1: x < wall_x).
 :func:`wall_gap` is the contact's signed distance from the sphere's surface to the plane

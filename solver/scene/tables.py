@@ -1,4 +1,4 @@
-"""The scene's tables: frozen, validated dataclasses, one per TOML table [MODEL.md 1-7].
+"""The scene's tables: frozen, validated dataclasses, one per TOML table [docs/model.md §1-7].
 
 Units are SI: m, s, kg, C, N/C (E), T (B), N/m^beta (penalty stiffness).
 """
@@ -15,7 +15,7 @@ from .checks import Vector
 
 @dataclass(frozen=True, kw_only=True)
 class Particles:
-    """Initial particles [MODEL.md 1, 7].
+    """Initial particles [docs/model.md §1, 7].
 
     ``generator = "rsa-sphere"``: ``count`` spheres of equal ``radius`` placed without
     overlap by random sequential addition (seeded by the scene's ``seed``) inside a
@@ -43,7 +43,7 @@ class Particles:
 
 @dataclass(frozen=True, kw_only=True)
 class NearField:
-    """Empirical near-field pair law [MODEL.md 2]: (alpha1 d^-beta1 - alpha2 d^-beta2) n_ij.
+    """Empirical near-field pair law [docs/model.md §2]: (alpha1 d^-beta1 - alpha2 d^-beta2) n_ij.
 
     The optional short-range augmentation alpha_a d^beta_a n_ij for
     d <= (a_i + a_j) delta_a is off unless ``augment_alpha`` is non-zero.
@@ -60,7 +60,7 @@ class NearField:
 
 @dataclass(frozen=True, kw_only=True)
 class Spring:
-    """Linear springs k (d - L0) n_ij between listed pairs [MODEL.md 2, 8.2].
+    """Linear springs k (d - L0) n_ij between listed pairs [docs/model.md §2, 8.2].
 
     ``rest_length`` (m) defaults to each pair's starting distance.
     """
@@ -72,7 +72,7 @@ class Spring:
 
 @dataclass(frozen=True, kw_only=True)
 class Field:
-    """Static external fields [MODEL.md 2]: F = q (E + v x B).
+    """Static external fields [docs/model.md §2]: F = q (E + v x B).
 
     E (N/C) acts where x >= ``E_from_x`` (m; omit for everywhere), B (T) everywhere.
     """
@@ -87,9 +87,9 @@ class Wall:
     """The substrate: the plane x = ``x``, with the domain on the side ``facing``.
 
     ``facing = -1``: the domain is x < wall.x (the reference scene: wall at x = 6
-    facing -x). Penalty [MODEL.md 2]: K delta^beta (N) for a penetration delta (m),
+    facing -x). Penalty [docs/model.md §2]: K delta^beta (N) for a penetration delta (m),
     a soft backstop; the contact impulses carry the loads. ``window`` (m): particles
-    farther than window/2 from the target axis in y or z are removed [MODEL.md 6].
+    farther than window/2 from the target axis in y or z are removed [docs/model.md §6].
     """
 
     x: float = 6.0
@@ -101,10 +101,10 @@ class Wall:
 
 @dataclass(frozen=True, kw_only=True)
 class Contact:
-    """Contacts [MODEL.md 3, 10]: restitution, stick/slip friction, the contact model.
+    """Contacts [docs/model.md §3, 10]: restitution, stick/slip friction, the contact model.
 
     ``model = "impulse"`` (default): impulsive contacts resolved once per step by
-    ``rule`` (below). ``model = "soft"``: regularised spheres (MODEL.md 10), a linear
+    ``rule`` (below). ``model = "soft"``: regularised spheres (docs/model.md §10), a linear
     spring-dashpot clipped at zero with the damping that gives the law's e, Cundall-Strack
     friction; needs ``integrator.method = "respa"``. Its stiffness: ``stiffness`` (N/m),
     or when 0 the one at which two reference spheres meeting at ``approach_speed`` (m/s;
@@ -171,14 +171,14 @@ CONTACT_MODELS = ("impulse", "soft")
 
 @dataclass(frozen=True, kw_only=True)
 class Integrator:
-    """Time stepping [MODEL.md 4, 5].
+    """Time stepping [docs/model.md §4, 5].
 
     ``method``: ``adaptive-phi`` (the paper's implicit phi-rule with fixed-point
     iteration and step control; the default), ``fixed-phi`` (same rule, step dt0),
     ``euler`` (explicit, step dt0), ``verlet`` (velocity Verlet, needs B = 0),
     ``boris`` (symmetric kick-rotate-drift-rotate-kick, exact |v_perp| for B).
     ``impulse_entry``: ``split`` (impulsive part streams, load part enters like a
-    force, MODEL.md 4) or ``paper`` (eq. 4.2: the whole impulse as a velocity jump).
+    force, docs/model.md §4) or ``paper`` (eq. 4.2: the whole impulse as a velocity jump).
     ``step_law``: ``consistent`` (exponents 1/(p(K-1)), growth <= ``growth_max``,
     a rejection shrinks by at least ``reject_shrink``) or ``paper`` (exponents
     1/(pK), 1/(pK_d) as printed). ``predictor``: ``explicit`` (first guess from the
@@ -189,11 +189,11 @@ class Integrator:
     the cap for fixed-step iteration; ``dt_min``, ``max_rejections``: failure guards.
     ``respa`` (soft contacts): outer steps of at most ``outer_dt`` (s) and of at most
     ``outer_displacement`` radii of travel for the fastest particle; the contacts, q E
-    and the rotation about B in sub-steps (MODEL.md 10). An outer kick of a slow force
+    and the rotation about B in sub-steps (docs/model.md §10). An outer kick of a slow force
     F is a velocity jump F dt / (2m) that resting contacts must absorb: at the 2.5e-3 s of
     dt_max the near field kicked deposits (and the verification spring slid a pair that
     static friction must hold), at 1e-4 s it did not.
-    ``step_limits`` (adaptive-phi, MODEL.md 10): physical limits on top of the
+    ``step_limits`` (adaptive-phi, docs/model.md §10): physical limits on top of the
     controller that act only where they matter: every closing contact moves at most
     ``closing_displacement`` radii relative to its partner per step, and a friction stop
     is resolved by the steps the coarse-step warning asks for (for the method's order;
@@ -232,7 +232,7 @@ class Integrator:
 class Output:
     """What a run records.
 
-    ``d_tar`` (m): target radius of the deposition fraction [MODEL.md 6]; default
+    ``d_tar`` (m): target radius of the deposition fraction [docs/model.md §6]; default
     twice the droplet radius (``particles.sphere_radius``) for an RSA droplet, else
     twice the largest initial distance from the centroid. ``snapshot_every``:
     accepted steps between snapshots (0: none). ``trace``: particle indices whose

@@ -1,4 +1,4 @@
-"""Validation of a scene: every value against its allowed range [MODEL.md 1-7]."""
+"""Validation of a scene: every value against its allowed range [docs/model.md §1-7]."""
 
 from __future__ import annotations
 
@@ -112,7 +112,7 @@ def validate(scene: Scene) -> None:
                 "integrator.method",
                 scene.integrator.method,
                 "soft contacts (contact.model = 'soft') need 'respa' (contacts in sub-steps of the contact "
-                "time, MODEL.md 10); the impulse integrators cannot step them",
+                "time, docs/model.md §10); the impulse integrators cannot step them",
             )
         if soft and c.rule != "split":
             raise _fail("contact.rule", c.rule, "an impulse rule; with contact.model = 'soft' leave it out")
