@@ -21,9 +21,11 @@ in its contact step and its stiffness:
   provenance; a later report reuses an ensemble whose scene hash and fingerprint match
   (``python -m verify report`` with the same code reuses them).
 
-``study(quick)``: quick (CI) is 100 particles for 0.2 s at E = 1000 and 10^4; full is the
-reference scene (1000 particles, 1 s) at E = 0, 10, 100, 1000, 10^4 and B = (0, 100, 0)
-with E = 10^4.
+``study(size)``: quick (CI) is 100 particles for 0.2 s at E = 1000 and 10^4; medium the
+reference droplet (1000 particles) for 0.3 s at the same fields; full the reference scene
+(1000 particles, 1 s) at E = 0, 10, 100, 1000, 10^4 and B = (0, 100, 0) with E = 10^4.
+``python -m verify.studies.reference SIZE [--workers N] [--cache DIR]`` runs one and
+writes its JSON and chart.
 """
 
 from __future__ import annotations
@@ -64,15 +66,22 @@ def soft(max_overlap: float, substep: float) -> dict:
     return {**SOFT, "contact.max_overlap": max_overlap, "contact.substep_fraction": substep}
 
 
-def base_overrides(quick: bool, E: float, B: float = 0.0) -> dict:
-    """cluster-impact at field E (N/C, along x) and B (T, along y); quick: 100 particles in
-    a droplet of the same packing fraction (R = 1 (100/1000)^(1/3)), 0.2 s."""
-    out: dict = {"field.E": [E, 0.0, 0.0], "field.B": [0.0, B, 0.0]}
-    if quick:
-        r = (100 / 1000) ** (1.0 / 3.0)
-        out.update(
-            {"particles.count": 100, "particles.sphere_radius": r, "duration": 0.2, "output.d_tar": 2 * r}
-        )
+#: size -> (particles, duration in s)
+SIZES = {"quick": (100, 0.2), "medium": (1000, 0.3), "full": (1000, 1.0)}
+
+
+def base_overrides(size, E: float, B: float = 0.0) -> dict:
+    """cluster-impact at field E (N/C, along x) and B (T, along y), with the particles and
+    duration of ``size`` (:data:`SIZES`; True means quick, False full); fewer particles
+    fill a droplet of the same packing fraction (R = 1 (N/1000)^(1/3)) and d_tar stays
+    twice its radius."""
+    if isinstance(size, bool):
+        size = "quick" if size else "full"
+    n, duration = SIZES[size]
+    out: dict = {"field.E": [E, 0.0, 0.0], "field.B": [0.0, B, 0.0], "duration": duration}
+    if n != 1000:
+        r = (n / 1000) ** (1.0 / 3.0)
+        out.update({"particles.count": n, "particles.sphere_radius": r, "output.d_tar": 2 * r})
     return out
 
 
@@ -114,8 +123,26 @@ def _scene_hash(scene: solver.Scene) -> str:
     return hashlib.sha256(scene.to_toml().encode()).hexdigest()[:16]
 
 
+def _run_one(scene_toml: str) -> tuple[list[float], float, str]:
+    """One member of an ensemble (a top-level function, so a process pool can run it)."""
+    import warnings
+
+    scene = solver.scene_from_toml(scene_toml)
+    t0 = time.process_time()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the run keeps its warnings; the study needs none printed
+        res = solver.run(scene)
+    seconds = time.process_time() - t0
+    values = figures(res) if res.status == "done" else [math.nan] * len(FIGURE_NAMES)
+    return values, seconds, res.status
+
+
+WORKERS = 1
+
+
 def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) -> dict:
-    """Run (or reuse from ``cache``) one ensemble: means, standard errors, CPU seconds."""
+    """Run (or reuse from ``cache``) one ensemble: means, standard errors, CPU seconds.
+    ``WORKERS`` > 1 runs the members in a process pool."""
     scenes = [solver.load_scene("cluster-impact", {**overrides, "seed": int(s)}) for s in seeds]
     key = hashlib.sha256("".join(_scene_hash(s) for s in scenes).encode()).hexdigest()[:20]
     fingerprint = source_fingerprint()
@@ -127,13 +154,17 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
             if stored.get("source_fingerprint") == fingerprint:
                 stored["reused"] = True
                 return stored
-    values, seconds, statuses = [], [], []
-    for scene in scenes:
-        t0 = time.process_time()
-        res = solver.run(scene)
-        seconds.append(time.process_time() - t0)
-        statuses.append(res.status)
-        values.append(figures(res) if res.status == "done" else [math.nan] * len(FIGURE_NAMES))
+    texts = [scene.to_toml() for scene in scenes]
+    if WORKERS > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(WORKERS) as pool:
+            members = list(pool.map(_run_one, texts))
+    else:
+        members = [_run_one(text) for text in texts]
+    values = [m[0] for m in members]
+    seconds = [m[1] for m in members]
+    statuses = [m[2] for m in members]
     v = np.asarray(values, float)
     count = np.maximum(np.sum(np.isfinite(v), axis=0), 1)
     out = {
@@ -228,16 +259,21 @@ def reference(base: dict, cache: Path | None, log=None) -> dict:
     }
 
 
-def fields(quick: bool) -> list[tuple[float, float]]:
-    if quick:
+def fields(quick) -> list[tuple[float, float]]:
+    if quick in (True, "quick", "medium"):
         return [(1000.0, 0.0), (1.0e4, 0.0)]
     return [(0.0, 0.0), (10.0, 0.0), (100.0, 0.0), (1000.0, 0.0), (1.0e4, 0.0), (1.0e4, 100.0)]
 
 
-def study(quick: bool = True, cache: Path | None = None, log=print) -> dict:
-    """Reference per field, every setting's score and cost, and the cheapest accurate one."""
+def study(quick=True, cache: Path | None = None, log=print, only_fields=None) -> dict:
+    """Reference per field, every setting's score and cost, and the cheapest accurate one.
+    ``quick``: True ("quick"), False ("full") or a size name of :data:`SIZES`."""
+    size = ("quick" if quick else "full") if isinstance(quick, bool) else quick
     out: dict = {
-        "quick": quick,
+        "quick": size == "quick",
+        "size": size,
+        "particles": SIZES[size][0],
+        "duration": SIZES[size][1],
         "fields": [],
         "criterion": {
             "converged": f"within max(2 combined SE, {CONVERGED_REL:.0%} relative, floors)",
@@ -247,9 +283,9 @@ def study(quick: bool = True, cache: Path | None = None, log=print) -> dict:
         },
     }
     labels = settings(quick)
-    for E, B in fields(quick):
-        log(f"  cluster-impact reference at E = {E:g}, B = {B:g}")
-        base = base_overrides(quick, E, B)
+    for E, B in only_fields or fields(size):
+        log(f"  cluster-impact reference at E = {E:g}, B = {B:g} ({size})")
+        base = base_overrides(size, E, B)
         ref = reference(base, cache, log)
         row = {
             "E": E,
@@ -325,7 +361,7 @@ def chart(out: dict, path: Path) -> Path:
     ax.set_yscale("log")
     ax.set_xlabel("worst figure's score against the soft reference (1 = at the 2 SE / 2 % limit)")
     ax.set_ylabel("CPU seconds per run (one core)")
-    size = "100 particles, 0.2 s" if out["quick"] else "1000 particles, 1 s"
+    size = f"{out.get('particles', 100)} particles, {out.get('duration', 0.2):g} s"
     fields_txt = ", ".join(f"E={f['E']:g}" + (f" B={f['B']:g}" if f["B"] else "") for f in out["fields"])
     ax.set_title(
         f"cluster-impact work-precision ({size}; {fields_txt}; {out['criterion']['seeds']} seeds)",
@@ -337,3 +373,29 @@ def chart(out: dict, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m verify.studies.reference", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("size", choices=tuple(SIZES))
+    parser.add_argument("--workers", type=int, default=1, help="processes per ensemble (default 1)")
+    parser.add_argument("--cache", default="docs/verification/ensembles", help="folder of stored ensembles")
+    parser.add_argument("--out", default="docs/verification", help="folder for reference-SIZE.json and .png")
+    args = parser.parse_args(argv)
+    global WORKERS
+    WORKERS = max(1, args.workers)
+    out = study(args.size, cache=Path(args.cache), log=lambda m: print(m, flush=True))
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"reference-{args.size}.json").write_text(json.dumps(out, default=float, indent=1))
+    chart(out, folder / f"reference-{args.size}.png")
+    print(json.dumps(out["cheapest_accurate"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
