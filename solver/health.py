@@ -18,34 +18,45 @@ Three measures, each against a limit far beyond what an ordinary run reaches:
 
 ``E_avail`` is the energy the scene can legitimately put into motion: the sum of the
 absolute initial energy terms of the ledger (kinetic, near field, spring, field,
-penalty), plus an upper bound of the electric field's work, sum over the particles of
-|q| sum_k |E_k| L_k, where L_k is how far a particle can move along axis k: inside the
-box between ``E_from_x`` and the wall (and the removal window in y, z) where the scene
-bounds the field region that way, else the distance T (v0 + a T) that the fastest
-initial speed v0 and the field's acceleration a = |q||E|/m alone give in the duration T.
+penalty, contact), plus an upper bound of the electric field's work, sum over the
+particles of |q| sum_k |E_k| L_k, where L_k is how far a particle can move along axis k:
+inside the box between ``E_from_x`` and the wall (and the removal window in y, z) where
+the scene bounds the field region that way, else the distance T (v0 + a T) that the
+fastest initial speed v0 and the field's acceleration a = |q||E|/m alone give in the
+duration T.
 
-Ordinary values, measured on every preset with each integrator (adaptive-phi,
+Ordinary values, measured (2026-12) on every preset with each integrator (adaptive-phi,
 fixed-phi, euler, verlet, boris), with ``contact.rule = "paper"``, ``contact.solver =
-"single-pass"`` and the ``paper-literal`` setting at dt_max 1e-4..1e-2, and on
-``cluster-impact`` at E = 0, 1000, 1e4 N/C (default and paper-literal):
+"single-pass"``, the named settings (``paper-literal``, ``no-step-limits``, soft contacts
+with ``respa``) at dt_max 1e-4 .. 1e-2, and on the full ``cluster-impact`` (1000
+particles, 1 s) at E = 0, 1000, 1e4 N/C with the default setting, ``paper-literal``,
+``no-step-limits`` and soft contacts, and at E = 1e5 (default and paper-literal):
 
-=================================  ========================  =================
-measure                            largest ordinary value    blow-ups seen
-=================================  ========================  =================
-drift / E_avail, 2nd order         0.05 (cluster, E = 1e4)   1.9e3 (alpha1 = 1e12)
-drift / E_avail, euler             1.2 (gyration)            1.6e8 (stiff spring)
-wall penetration (radii)           0.52 (paper rule, stack)  5968 (alpha1 = 1e12)
-kinetic energy / E_avail           7.4 (paper-literal        -
-                                   wall-impact: 10 -> 27 m/s)
-=================================  ========================  =================
+============================  ===================================  ======================
+measure                       largest ordinary value               blow-ups (issue 11)
+============================  ===================================  ======================
+drift / E_avail, 2nd order    0.16 (paper-literal: wall-impact;    2.5e3 (cluster-impact,
+or implicit                   cluster-impact at E = 1e5); default  alpha1 = 1e12)
+                              setting: 8e-4 (cluster, E = 1e4),
+                              0.04 (E = 1e5)
+drift / E_avail, euler        0.11 (gyration)                      5.8e7 (spring pair,
+                                                                   k = 1e7, dt0 = 0.01)
+wall penetration (radii)      2.2 (paper-literal, E = 1e5), 1.1    8.4e3 (alpha1 = 1e12)
+                              (paper-literal, E = 1e4), 0.52
+                              (paper rule, stack); default: 0.34
+                              (cluster, E = 1e5), 0.001 (E = 1e4)
+kinetic energy / E_avail      1.0 (all of it kinetic: head-on,     -
+                              wall-impact); cluster 0.91
+============================  ===================================  ======================
 
-The limits (:data:`DRIFT_LIMIT` = 10, :data:`DRIFT_LIMIT_FIRST_ORDER` = 100,
-:data:`PENETRATION_LIMIT` = 10 radii, :data:`ENERGY_LIMIT` = 1000) leave a margin of 20x
-or more over the largest ordinary value (``tests/test_reliability_health.py`` checks the
-presets and the two blow-ups of issue 11). Pair overlap is not used: measured in radii it
-cannot exceed 2 for equal spheres (coincident centres), and the paper's contact rule
-reaches 2.0 on the ordinary stack scene, so it tells nothing a blow-up has that an
-ordinary (if poor) run lacks.
+The limits, :data:`DRIFT_LIMIT` = 10 (60x the largest ordinary value),
+:data:`DRIFT_LIMIT_FIRST_ORDER` = 100 (900x), :data:`PENETRATION_LIMIT` = 20 radii (9x
+the paper-literal scheme at E = 1e5, 18x at E = 1e4, 60x the default at E = 1e5) and
+:data:`ENERGY_LIMIT` = 1000 (1000x; speeds 30x what the energy allows) sit far above
+every ordinary run and far below the blow-ups; ``tests/test_reliability_health.py`` checks
+both. Pair overlap is not used: measured in radii it cannot exceed 2 for equal spheres
+(coincident centres), and the paper's contact rule reaches 2.0 on the ordinary stack
+scene, so it tells nothing a blow-up has that an ordinary (if poor) run lacks.
 """
 
 from __future__ import annotations
