@@ -33,6 +33,7 @@ from . import cases as case_registry
 from . import plots
 from .common import CaseResult, plain, row
 from .studies import convergence, stability, work_precision
+from .studies import reference as reference_study
 
 CASE_CHARTS = {
     "sliding": plots.sliding,
@@ -41,6 +42,7 @@ CASE_CHARTS = {
     "wall_impact": plots.wall_impact,
     "ledger": plots.ledger,
     "cluster_rebound": plots.cluster_rebound,
+    "cluster_ensemble": reference_study.case_chart,
 }
 
 
@@ -162,7 +164,8 @@ def draw_charts(results: dict, out: Path, log=print) -> list[dict]:
         wp = st["work_precision"]
         for key in ("gyration", "spring_pair"):
             charts.append({**plots.wp_smooth(wp, key, out), "study": "work_precision"})
-        charts.append({**plots.wp_cluster(wp, out), "study": "work_precision"})
+        if "cluster" in wp:
+            charts.append({**plots.wp_cluster(wp, out), "study": "work_precision"})
     return charts
 
 
@@ -250,8 +253,14 @@ def wrap_lines(lines: list[str], width: int = SUMMARY_WIDTH) -> list[str]:
             out.append(line)
             continue
         indent = line[: len(line) - len(line.lstrip())]
-        out += textwrap.wrap(line, width, initial_indent="", subsequent_indent=indent + "    ",
-                             break_long_words=False, break_on_hyphens=False) or [line]
+        out += textwrap.wrap(
+            line,
+            width,
+            initial_indent="",
+            subsequent_indent=indent + "    ",
+            break_long_words=False,
+            break_on_hyphens=False,
+        ) or [line]
     return out
 
 
@@ -386,12 +395,13 @@ def _studies_md(st: dict, charts: list[dict]) -> list[str]:
         L += ["### Speed against accuracy", ""]
         for c in w["conclusions"]:
             L.append(f"- {c}")
-        L += [
-            "",
-            "| E (N/C) | setting | score | worst figure | mean time per run (s) | runs completed |",
-            "| --- | --- | --- | --- | --- | --- |",
-        ]
-        for E, entries in w["cluster"]["fields"].items():
+        if "cluster" in w:
+            L += [
+                "",
+                "| E (N/C) | setting | score | worst figure | mean time per run (s) | runs completed |",
+                "| --- | --- | --- | --- | --- | --- |",
+            ]
+        for E, entries in w.get("cluster", {"fields": {}})["fields"].items():
             for label, e in entries.items():
                 sc = e.get("score")
                 L.append(

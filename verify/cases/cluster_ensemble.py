@@ -1,78 +1,86 @@
-"""docs/model.md §7 and 4: the default setting against a reference ensemble on cluster-impact.
+"""docs/model.md §10: cluster-impact ensembles against the converged soft-contact reference.
 
-The reference scene is chaotic, so single runs are not compared: ensembles of 8 seeds
-(RSA packings) are, on the figures of merit of docs/model.md §6 (deposition fraction, mean x,
-var x, mean d, std d; ``verify.studies.work_precision``). The reference is the adaptive
-phi-rule at dt_max/16 with TOL 1e-10 (docs/model.md §4: "a reference run for accuracy studies
-shrinks Dt_max (e.g. by 16, confirmed by halving once more) and sets TOL to 1e-10").
+The reference scene is chaotic and the impulse model's figures move with the step, so
+ensembles (8 seeds) are compared with a soft-contact reference converged in its sub-step
+and its stiffness (``verify.studies.reference``, which holds the criterion). Rows per
+field (quick: 100 particles, 0.2 s, E = 1000 and 10^4; full: the reference scene at every
+field of the paper's sweep and the B case):
 
-Rows, at E = 1000 and 10^4 N/C (N = 100 and 0.2 s in --quick, the full scene in full):
-the default setting's score (max over figures of |mean - mean_ref| / max(2 combined
-standard errors, floor)) must be <= 1 (the issue's acceptance test), and so must the
-dt_max/32 ensemble's against the reference (else the reference itself is not converged
-and no setting can be judged against it).
+* the reference converged: its ensemble against the same stiffness at half the sub-step
+  and against 4x the stiffness at half the sub-step, score <= 1 (1 % or 2 combined SE);
+* the preset's default setting accurate: score <= 1 against the reference (2 % or 2 SE);
+* every other setting's score and CPU cost, as information (the work-precision chart):
+  the paper-literal scheme, the impulse model with and without its step limits and at
+  dt_max/4 and /16, soft contacts at softer stiffnesses.
 """
 
 from __future__ import annotations
 
-from ..common import CaseResult, row
-from ..studies import work_precision as wp
+from pathlib import Path
 
-WHY = (
-    "issue: mean figures within two combined standard errors of the reference's "
-    "(absolute floors for figures near zero); score <= 1"
+from ..common import CaseResult, row
+from ..studies import reference as ref
+
+WHY_CONVERGED = (
+    "docs/model.md §10: the reference agrees with half the sub-step and with 4x the stiffness within "
+    "max(2 combined SE, 1 %, floors 0.01 / 0.002 m); score <= 1"
+)
+WHY_ACCURATE = (
+    "docs/model.md §10: a setting is accurate when its means agree with the reference within "
+    "max(2 combined SE, 2 %, floors 0.01 / 0.002 m) at every field; score <= 1"
 )
 
+#: the study of the last run (the report draws its chart from it)
+LAST: dict = {}
 
-def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
-    cr = CaseResult("cluster_ensemble", "cluster-impact ensembles: default against the reference", "7, 4")
-    seeds = range(1, 9)
-    n = 100 if quick else 1000
-    settings = wp.cluster_settings(quick)
-    for E in (1000.0, 1.0e4):
-        ref_label = "reference (dt_max/16, tol 1e-10)"
-        ref = wp.ensemble(E, ref_label, settings[ref_label], quick, seeds)
-        label = "default" if not overrides else "default+overrides"
-        default = wp.ensemble(E, label, dict(overrides or {}), quick, seeds)
-        sc = wp.score(default, ref, n)
-        conf_label = "confirmation (dt_max/32, tol 1e-10)"
-        conf = wp.score(wp.ensemble(E, conf_label, settings[conf_label], quick, seeds), ref, n)
-        detail = {
-            k: {"difference": v["difference"], "allowed": v["allowed"]} for k, v in sc["per_fom"].items()
-        }
+
+def run(quick: bool = True, overrides: dict | None = None, cache: Path | None = None) -> CaseResult:
+    cr = CaseResult("cluster_ensemble", "cluster-impact: every setting against the soft reference", "10")
+    out = ref.study(quick, cache=cache, log=lambda m: None)
+    LAST.clear()
+    LAST.update(out)
+    for f in out["fields"]:
+        label = f"E={f['E']:g}" + (f", B={f['B']:g}" if f["B"] else "")
+        r = f["reference"]
+        last = r["tried"][-1]
+        for key, what in (("substep_halved", "half the sub-step"), ("stiffness_4x", "4x the stiffness")):
+            cr.rows.append(
+                row(
+                    f"cluster-impact {label}: soft reference (max_overlap {r['max_overlap']:g}) "
+                    f"agrees with {what}",
+                    0.0,
+                    last[key]["score"],
+                    1.0,
+                    kind="bound",
+                    section="10",
+                    justification=WHY_CONVERGED,
+                    notes=f"worst figure: {last[key]['worst']}; stiffnesses tried (max_overlap): "
+                    + ", ".join(f"{t['max_overlap']:g}" for t in r["tried"]),
+                )
+            )
+        default = f["settings"]["preset default"]
         cr.rows.append(
             row(
-                f"cluster-impact E={E:g}: default setting within 2 combined SE of the reference (score)",
+                f"cluster-impact {label}: the preset's default setting is accurate (score)",
                 0.0,
-                sc["score"],
+                default["score"],
                 1.0,
                 kind="bound",
-                section="7, 4",
-                justification=WHY,
-                notes=(
-                    f"worst figure: {sc['worst']} "
-                    f"({default['completed']}/{len(default['seeds'])} runs completed)"
-                ),
-                extra={"per_fom": detail},
+                section="10",
+                justification=WHY_ACCURATE,
+                notes=f"worst figure: {default['worst']}; {default['cpu_seconds_per_run']:.2f} CPU s per run",
             )
         )
-        cr.rows.append(
-            row(
-                f"cluster-impact E={E:g}: reference confirmed by one more halving (dt_max/32 score)",
-                0.0,
-                conf["score"],
-                1.0,
-                kind="bound",
-                section="4",
-                justification="docs/model.md §4: the reference must be confirmed by halving Dt_max once more",
-                notes=f"worst figure: {conf['worst']}",
-                extra={
-                    "per_fom": {
-                        k: {"difference": v["difference"], "allowed": v["allowed"]}
-                        for k, v in conf["per_fom"].items()
-                    }
-                },
-            )
+    cr.data["study"] = out
+    cheapest = out["cheapest_accurate"]
+    cr.notes.append(
+        f"cheapest setting accurate at every field: {cheapest['setting']} "
+        f"({cheapest['cpu_seconds_per_run_summed'] or float('nan'):.2f} CPU s per run, "
+        "summed over the fields)"
+    )
+    for f in out["fields"]:
+        scores = ", ".join(
+            f"{k} {v['score']:.2f} ({v['cpu_seconds_per_run']:.2f} s)" for k, v in f["settings"].items()
         )
-    cr.notes.append("Ensembles are shared with the work-precision study (computed once per report).")
+        cr.notes.append(f"E={f['E']:g} B={f['B']:g}: score (CPU s/run): {scores}")
     return cr

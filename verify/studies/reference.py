@@ -85,17 +85,21 @@ def base_overrides(size, E: float, B: float = 0.0) -> dict:
     return out
 
 
-def settings(quick: bool) -> dict[str, dict]:
-    """The settings judged against the reference (label -> overrides)."""
-    free = load_setting("no-step-limits")
+def settings(quick) -> dict[str, dict | str]:
+    """The settings judged against the reference (label -> overrides, or a marker for a
+    soft setting relative to the reference's stiffness)."""
+    impulse = load_setting("impulse")
+    free = {**impulse, **load_setting("no-step-limits")}
     return {
-        "paper-literal": {**load_setting("paper-literal"), "integrator.max_rejections": 200},
-        "impulse default (step limits)": {},
-        "impulse without step limits": free,
+        "preset default": {},
+        "paper-literal": {**impulse, **load_setting("paper-literal"), "integrator.max_rejections": 200},
+        "impulse, step limits": impulse,
+        "impulse, no step limits": free,
         "impulse dt_max/4": {**free, "integrator.dt_max": DT_MAX / 4, "integrator.dt0": DT_MAX / 4},
         "impulse dt_max/16": {**free, "integrator.dt_max": DT_MAX / 16, "integrator.dt0": DT_MAX / 16},
-        "soft 4x softer (max_overlap 4 m)": "softer4",
-        "soft 2x softer (max_overlap 2 m)": "softer2",
+        "soft (setting 'soft': 10 %)": load_setting("soft"),
+        "soft 4x softer than the reference": "softer4",
+        "soft 2x softer than the reference": "softer2",
     }
 
 
@@ -399,3 +403,22 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def case_chart(case: dict, out: Path) -> dict:
+    """The report's chart of the cluster_ensemble case: the work-precision chart."""
+    study = case["data"]["study"]
+    name = "wp_cluster_reference.png"
+    chart(study, Path(out) / name)
+    cheapest = study["cheapest_accurate"]["setting"]
+    return {
+        "file": name,
+        "title": "cluster-impact: cost against accuracy, every setting against the soft reference "
+        "(docs/model.md §10)",
+        "reading": (
+            f"Left of the dashed line a setting is accurate at that field; the cheapest accurate at "
+            f"every field is {cheapest}."
+            if cheapest
+            else "No setting is accurate at every field."
+        ),
+    }

@@ -321,7 +321,8 @@ def run(quick: bool = True) -> dict:
     t0 = time.perf_counter()
     repeats = 2 if quick else 3
     out = {"gyration": gyration_curves(quick, repeats), "spring_pair": spring_curves(quick, repeats)}
-    out["cluster"] = compare_with_default(cluster_study(quick))
+    # the cluster-impact settings are judged against the soft reference by the
+    # cluster_ensemble case (verify.studies.reference), not against a dt_max/16 run
     out["chain"] = chain_demo()
     out["conclusions"] = conclusions(out)
     out["seconds"] = time.perf_counter() - t0
@@ -355,7 +356,7 @@ def conclusions(out: dict) -> list[str]:
                 f"error <= {target:g}: {who} ({t * 1e3:.3g} ms)" if who else f"error <= {target:g}: none"
             )
         lines.append(f"{scene_name}: cheapest setting to reach " + "; ".join(bits))
-    for E, entries in out["cluster"]["fields"].items():
+    for E, entries in out.get("cluster", {"fields": {}})["fields"].items():
         acc = [
             lab
             for lab, e in entries.items()
