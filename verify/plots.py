@@ -326,8 +326,15 @@ def convergence(study: dict, out: Path) -> dict:
         ax.set_ylabel("end-time position error vs reference (m)")
         ax.set_title(title, fontsize=10)
         # below the axes: inside, it covered the lowest curve (Verlet on the smooth scene)
-        ax.legend(fontsize=8, title="method (observed order)", title_fontsize=8, loc="upper center",
-                  bbox_to_anchor=(0.5, -0.11), ncol=3, frameon=False)
+        ax.legend(
+            fontsize=8,
+            title="method (observed order)",
+            title_fontsize=8,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.11),
+            ncol=3,
+            frameon=False,
+        )
         bits.append(key + ": " + ", ".join(f"{k} {m['order']['fit']:.2f}" for k, m in d["methods"].items()))
     return {
         "file": _save(fig, out, "convergence.png", layout=False),

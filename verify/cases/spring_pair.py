@@ -31,8 +31,9 @@ K = 500.0
 E = 1000.0
 V0 = 5.0
 SETTINGS = ((0.1, 0.2), (0.05, 0.10), (0.05, 0.14))
-WHY_U = ("docs/model.md §3: the resting/sliding contact must reproduce 8.1/8.2 within 0.5 % at the default "
-         "steps")
+WHY_U = (
+    "docs/model.md §3: the resting/sliding contact must reproduce 8.1/8.2 within 0.5 % at the default steps"
+)
 WHY_T = "the stop is a zero crossing interpolated between steps of a curved u(t): 1 % (docs/model.md §8.2)"
 
 
