@@ -187,9 +187,11 @@ def diverged(result) -> str | None:
 # ---------------------------------------------------------------------- memory
 
 #: bytes per particle a run needs at its peak, with margin: the state, the integrator's
-#: and the contact model's arrays, the cell list and the RSA packing (measured about
-#: 1.5 kB per particle on cluster-impact with 20 000 particles; 4 kB leaves room)
+#: and the contact model's arrays, the cell list and the RSA packing (peak RSS measured
+#: 0.6 kB per particle on cluster-impact with 40 000 free particles, 1.1 kB with 20 000
+#: pressed on the wall by E = 1e4; 4 kB leaves room for a dense deposit's contacts)
 BYTES_PER_PARTICLE = 4096
+#: the interpreter, numpy, numba and the compiled kernels (about 150 MB resident)
 BYTES_FIXED = 256 * 2**20
 
 
