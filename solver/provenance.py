@@ -56,14 +56,15 @@ def library_versions() -> dict[str, str]:
 
 
 def source_fingerprint() -> str:
-    """A hash of the solver's sources and presets: results made by the same code carry the
-    same fingerprint (unlike the git commit, it ignores changes outside the solver)."""
+    """A hash of the solver's Python sources: results made by the same code carry the same
+    fingerprint (unlike the git commit, it ignores changes outside the solver's code; the
+    scene itself, presets included, is stored resolved beside every result)."""
     import hashlib
 
     root = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*")):
-        if path.suffix in (".py", ".toml") and "__pycache__" not in path.parts:
+        if path.suffix == ".py" and "__pycache__" not in path.parts:
             digest.update(str(path.relative_to(root)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]

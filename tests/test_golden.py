@@ -11,7 +11,8 @@ rows are chaotic, so in practice this asks for bit-identical arithmetic).
   restructure itself left every row bit-identical; the rows that the fixes made with it
   changed on purpose are named in ``INTENDED_CHANGES`` with the fix, and for those the
   test asserts that they do differ from the old record (so no entry outlives its change).
-  Every other row must still match the old record.
+  Every other row must still match the old record. Rows added since (the soft-contact
+  rows) are checked against ``golden.npz`` only.
 """
 
 import numpy as np
@@ -76,6 +77,8 @@ def test_golden_record(case):
     assert not _differing(now, GOLDEN[case]), (
         f"{case}: {_differing(now, GOLDEN[case])} differ from golden.npz"
     )
+    if case not in BEFORE:  # a row added after the restructure (the soft-contact rows)
+        return
     before = _differing(now, BEFORE[case])
     if case in INTENDED_CHANGES:
         assert before, f"{case}: listed as changed by '{INTENDED_CHANGES[case]}' but equal to the old record"

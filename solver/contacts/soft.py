@@ -29,6 +29,7 @@ import numpy as np
 
 from ..kernels import detection as kd
 from ..kernels import soft as ks
+from ..kernels import substeps as kss
 from ..laws import soft as laws
 from ..scene import Scene
 from ..state import State
@@ -253,7 +254,7 @@ class SoftContacts:
             # room for every contact of the list to begin in one sub-step
             start_i = np.zeros(state.count + 2 * self.pi.size + 2, np.int64)
             start_J = np.zeros((3, start_i.size))
-            step = ks.substeps(
+            step = kss.substeps(
                 n - done,
                 h,
                 R,

@@ -24,7 +24,15 @@ GOLDEN = HERE / "golden.npz"
 #: the record frozen before the solver restructure (issue 8), at commit 1f8942f's parent
 BEFORE = HERE / "golden-before.npz"
 
-_CLUSTER_200 = {"particles.count": 200, "particles.sphere_radius": 0.6, "duration": 0.3, "output.d_tar": 1.2}
+#: the impulse model, which the cluster rows froze (the preset's default is soft contacts since)
+_IMPULSE = solver.load_setting("impulse")
+_CLUSTER_200 = {
+    **_IMPULSE,
+    "particles.count": 200,
+    "particles.sphere_radius": 0.6,
+    "duration": 0.3,
+    "output.d_tar": 1.2,
+}
 _PAPER_LITERAL = solver.load_setting("paper-literal")
 
 #: name -> (preset, overrides)
@@ -50,6 +58,28 @@ CASES: dict[str, tuple[str, dict]] = {
         "cluster-impact",
         {**_CLUSTER_200, "contact.solver": "single-pass", "field.E": [1000.0, 0.0, 0.0], "duration": 0.1},
     ),
+    "cluster200-soft-E1000": (
+        "cluster-impact",
+        {
+            "particles.count": 200,
+            "particles.sphere_radius": 0.6,
+            "duration": 0.1,
+            "output.d_tar": 1.2,
+            "field.E": [1000.0, 0, 0],
+        },
+    ),
+    "cluster200-soft-E1e4-B100": (
+        "cluster-impact",
+        {
+            "particles.count": 200,
+            "particles.sphere_radius": 0.6,
+            "duration": 0.08,
+            "output.d_tar": 1.2,
+            "field.E": [1.0e4, 0, 0],
+            "field.B": [0, 100.0, 0],
+        },
+    ),
+    "head-on-soft": ("head-on", {**solver.load_setting("soft"), "contact.approach_speed": 2.0}),
     "gyration-boris": ("gyration", {"integrator.method": "boris", "integrator.dt0": 0.005}),
     "gyration-euler": ("gyration", {"integrator.method": "euler", "integrator.dt0": 0.001, "duration": 0.05}),
     "gyration-fixed-phi": ("gyration", {"integrator.method": "fixed-phi", "integrator.dt0": 0.005}),
