@@ -221,17 +221,22 @@ def test_results_file_is_never_seen_half_created(tmp_path, monkeypatch):
 
 def test_failed_rows_have_nan_figures_of_merit(tmp_path):
     grid = "[grid]\nE = [0, 1000, 10000]\nrestitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]"
+    # the impulse model, whatever the preset's default: a blow-up; a step that fails at t = 0
+    # (its state is the initial one: deposition fraction 1.0 before this was fixed)
     points = (
         '[[points]]\nE = 1000\n"near_field.alpha1" = 1e12\n'
-        '[[points]]\nE = 10\n"integrator.method" = "fixed-phi"\n"integrator.dt0" = 0.5\n'
+        '[[points]]\nE = 10\n"integrator.dt_max" = 0.5\n"integrator.dt0" = 0.5\n"integrator.dt_min" = 0.4\n'
         "[[points]]\nE = 0\n"
     )
-    spec = write(tmp_path, SMALL.replace(grid, points).replace("replicas = 2", "replicas = 1"))
+    text = SMALL.replace(grid, points).replace("replicas = 2", "replicas = 1")
+    pinned = 'duration = 0.04\n"contact.model" = "impulse"\n"integrator.method" = "adaptive-phi"'
+    spec = write(tmp_path, text.replace("duration = 0.04", pinned))
     proc = launch(["run", str(spec), "--out", str(tmp_path / "f.h5"), "--quiet"])
     assert proc.returncode == 1, proc.stderr
     frame = sweep.load(tmp_path / "f.h5").set_index("index")
     assert list(frame["status"]) == ["failed", "failed", "done"]
     assert frame.loc[0, "message"].startswith("diverged: particles went")
+    assert "below integrator.dt_min" in frame.loc[1, "message"] and frame.loc[1, "t_end"] == 0.0
     fom = [c for c in frame.columns if c.startswith(("fom_", "dep_")) and c != "fom_d_tar"]
     assert frame.loc[[0, 1], fom].isna().all().all()  # not the initial state's figures
     assert frame.loc[2, fom].notna().all()
