@@ -10,7 +10,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {k: v for k, v in os.environ.items() if not k.startswith(("SLURM_", "SBATCH_", "SRUN_", "PMI_"))}
 ENV["PYTHONPATH"] = str(ROOT)
 
-#: 12 points of a 40-particle droplet, milliseconds each
+#: 12 points of a 40-particle droplet, milliseconds each; the impulse model (the sweep
+#: machinery is what these tests check, and its points stay fast)
 SMALL = """
 [sweep]
 name = "small"
@@ -21,6 +22,8 @@ replicas = 2
 "particles.count" = 40
 "particles.sphere_radius" = 0.4
 duration = 0.04
+"contact.model" = "impulse"
+"integrator.method" = "adaptive-phi"
 
 [grid]
 E = [0, 1000, 10000]

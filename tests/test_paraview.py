@@ -51,9 +51,15 @@ def _xml_array(piece, name: str | None = None) -> np.ndarray:
     raise KeyError(name)
 
 
+def _expected_frames(run) -> int:
+    """The snapshots and the final state, which is not repeated when a snapshot fell on it."""
+    last_is_final = bool(run.snapshots) and run.snapshots[-1][0] == run.t
+    return len(run.snapshots) + (0 if last_is_final else 1)
+
+
 def test_frames_of_a_run_carry_snapshots_and_the_final_state(run):
     frames = pv.frames_from_result(run)
-    assert len(frames) == len(run.snapshots) + 1 and frames[-1].t == run.t
+    assert len(frames) == _expected_frames(run) and frames[-1].t == run.t
     last = frames[-1]
     assert np.array_equal(last.positions, run.positions) and np.array_equal(last.arrays["id"], run.ids)
     assert np.array_equal(last.arrays["velocity"], run.velocities)
@@ -134,7 +140,7 @@ def test_export_of_a_run_file_and_a_sweep_point(run, tmp_path):
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     with h5py.File(tmp_path / "run.vtkhdf", "r") as f:
-        assert f["VTKHDF/Steps"].attrs["NSteps"] == len(run.snapshots) + 1
+        assert f["VTKHDF/Steps"].attrs["NSteps"] == _expected_frames(run)
         assert np.array_equal(f["VTKHDF/Points"][-len(run.positions):], run.positions)
 
     sweep = parse_sweep(tomllib.loads(SMALL), SMALL)

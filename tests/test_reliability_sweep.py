@@ -228,9 +228,8 @@ def test_failed_rows_have_nan_figures_of_merit(tmp_path):
         '[[points]]\nE = 10\n"integrator.dt_max" = 0.5\n"integrator.dt0" = 0.5\n"integrator.dt_min" = 0.4\n'
         "[[points]]\nE = 0\n"
     )
-    text = SMALL.replace(grid, points).replace("replicas = 2", "replicas = 1")
-    pinned = 'duration = 0.04\n"contact.model" = "impulse"\n"integrator.method" = "adaptive-phi"'
-    spec = write(tmp_path, text.replace("duration = 0.04", pinned))
+    text = SMALL.replace(grid, points).replace("replicas = 2", "replicas = 1")  # SMALL pins the impulse model
+    spec = write(tmp_path, text)
     proc = launch(["run", str(spec), "--out", str(tmp_path / "f.h5"), "--quiet"])
     assert proc.returncode == 1, proc.stderr
     frame = sweep.load(tmp_path / "f.h5").set_index("index")

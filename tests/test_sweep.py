@@ -200,9 +200,12 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path, slow_reference):
 
 def test_failing_point_is_recorded_and_the_rest_complete(tmp_path):
     grid = '[grid]\nE = [0, 1000, 10000]\nrestitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]'
-    text = SMALL.replace(grid,
-                         '[[points]]\nE = 1000\n[[points]]\nE = 10\n"integrator.method" = "fixed-phi"\n'
-                         '"integrator.dt0" = 0.5\n[[points]]\nE = 0\n')
+    # the middle point cannot take a step: its first one is already below dt_min
+    text = SMALL.replace(
+        grid,
+        '[[points]]\nE = 1000\n[[points]]\nE = 10\n"integrator.dt_max" = 0.5\n"integrator.dt0" = 0.5\n'
+        '"integrator.dt_min" = 0.4\n[[points]]\nE = 0\n',
+    )
     spec = write(tmp_path, text)
     proc = launch(["run", str(spec), "--out", str(tmp_path / "f.h5")])
     assert proc.returncode == 1, proc.stderr

@@ -332,10 +332,13 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
 
 
 def cheapest_accurate(out: dict) -> dict:
-    """The cheapest setting accurate at every field (summed CPU seconds), or None."""
+    """The cheapest fixed setting accurate at every field (summed CPU seconds), or None;
+    the settings defined relative to each field's reference are not candidates."""
     names = out["fields"][0]["settings"].keys() if out["fields"] else []
     best, cost = None, math.inf
     for name in names:
+        if "than the reference" in name or name == "soft reference":
+            continue  # not one setting: its stiffness follows each field's reference
         rows = [f["settings"][name] for f in out["fields"]]
         if all(r["accurate"] for r in rows):
             c = sum(r["cpu_seconds_per_run"] for r in rows)
@@ -345,64 +348,66 @@ def cheapest_accurate(out: dict) -> dict:
 
 
 def chart(out: dict, path: Path) -> Path:
-    """Work-precision chart: CPU seconds per run against the worst score, per field, with
-    the accuracy line (score 1) drawn."""
+    """Work-precision chart: CPU seconds per run against the worst figure's score, one
+    marker per setting, one fill per field, with the accuracy line (score 1)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    names = list(out["fields"][0]["settings"]) if out["fields"] else []
+    names = [n for n in (out["fields"][0]["settings"] if out["fields"] else []) if n != "soft reference"]
     markers = "osD^v<>PX*h"
-    fig, ax = plt.subplots(figsize=(8.5, 5.2))
+    fills = ["full", "none", "left", "bottom", "right", "top"]
+    fig, ax = plt.subplots(figsize=(9.5, 5.2))
     for k, name in enumerate(names):
-        xs = [max(f["settings"][name]["score"], 1e-3) for f in out["fields"]]
-        ys = [f["settings"][name]["cpu_seconds_per_run"] for f in out["fields"]]
-        ax.plot(xs, ys, markers[k % len(markers)], label=name, alpha=0.85, ms=7)
+        for m, f in enumerate(out["fields"]):
+            entry = f["settings"][name]
+            ax.plot(
+                max(entry["score"], 1e-2),
+                entry["cpu_seconds_per_run"],
+                markers[k % len(markers)],
+                color=f"C{k}",
+                fillstyle=fills[m % len(fills)],
+                ms=8,
+                mew=1.5,
+                alpha=0.9,
+            )
     ax.axvline(1.0, color="k", lw=1, ls="--")
-    ax.text(1.05, ax.get_ylim()[0] if ax.has_data() else 1, " accurate ←|→ not", va="bottom", fontsize=8)
+    ax.text(0.97, 0.98, "accurate", transform=ax.get_xaxis_transform(), ha="right", va="top", fontsize=9)
+    ax.text(1.03, 0.98, "not accurate", transform=ax.get_xaxis_transform(), ha="left", va="top", fontsize=9)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("worst figure's score against the soft reference (1 = at the 2 SE / 2 % limit)")
+    ax.set_xlabel("worst figure's score against the soft reference (1 = at the limit: 2 combined SE or 2 %)")
     ax.set_ylabel("CPU seconds per run (one core)")
     size = f"{out.get('particles', 100)} particles, {out.get('duration', 0.2):g} s"
-    fields_txt = ", ".join(f"E={f['E']:g}" + (f" B={f['B']:g}" if f["B"] else "") for f in out["fields"])
     ax.set_title(
-        f"cluster-impact work-precision ({size}; {fields_txt}; {out['criterion']['seeds']} seeds)",
+        f"cluster-impact: cost against accuracy ({size}, {out['criterion']['seeds']} seeds per ensemble)",
         fontsize=10,
     )
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    handles = [
+        Line2D([], [], marker=markers[k % len(markers)], color=f"C{k}", ls="", ms=7, label=name)
+        for k, name in enumerate(names)
+    ]
+    handles += [
+        Line2D(
+            [],
+            [],
+            marker="o",
+            color="0.4",
+            ls="",
+            ms=7,
+            fillstyle=fills[m % len(fills)],
+            label=f"E = {f['E']:g} N/C" + (f", B = {f['B']:g} T" if f["B"] else ""),
+        )
+        for m, f in enumerate(out["fields"])
+    ]
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def main(argv=None) -> int:
-    import argparse
-
-    parser = argparse.ArgumentParser(
-        prog="python -m verify.studies.reference", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("size", choices=tuple(SIZES))
-    parser.add_argument("--workers", type=int, default=1, help="processes per ensemble (default 1)")
-    parser.add_argument("--cache", default="docs/verification/ensembles", help="folder of stored ensembles")
-    parser.add_argument("--out", default="docs/verification", help="folder for reference-SIZE.json and .png")
-    args = parser.parse_args(argv)
-    global WORKERS
-    WORKERS = max(1, args.workers)
-    out = study(args.size, cache=Path(args.cache), log=lambda m: print(m, flush=True))
-    folder = Path(args.out)
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / f"reference-{args.size}.json").write_text(json.dumps(out, default=float, indent=1))
-    chart(out, folder / f"reference-{args.size}.png")
-    print(json.dumps(out["cheapest_accurate"]))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
 
 
 def case_chart(case: dict, out: Path) -> dict:
