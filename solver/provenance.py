@@ -55,16 +55,32 @@ def library_versions() -> dict[str, str]:
     return out
 
 
+#: modules that cannot change a result (command line, files, benchmarks, this one)
+_NOT_PHYSICS = frozenset(
+    {
+        "cli.py",
+        "io.py",
+        "bench.py",
+        "bench_kernels.py",
+        "progress.py",
+        "provenance.py",
+        "vtk.py",
+        "__main__.py",
+    }
+)
+
+
 def source_fingerprint() -> str:
-    """A hash of the solver's Python sources: results made by the same code carry the same
-    fingerprint (unlike the git commit, it ignores changes outside the solver's code; the
-    scene itself, presets included, is stored resolved beside every result)."""
+    """A hash of the solver's Python sources that make its results: results made by the same
+    code carry the same fingerprint (unlike the git commit, it ignores changes elsewhere and
+    in the modules of ``_NOT_PHYSICS``; the scene itself, presets included, is stored
+    resolved beside every result)."""
     import hashlib
 
     root = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*")):
-        if path.suffix == ".py" and "__pycache__" not in path.parts:
+        if path.suffix == ".py" and "__pycache__" not in path.parts and path.name not in _NOT_PHYSICS:
             digest.update(str(path.relative_to(root)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
