@@ -44,6 +44,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--out", help="write the run to this HDF5 file (a new file; see --force)")
     r.add_argument(
+        "--vtk",
+        metavar="FILE",
+        help="write the snapshots (output.snapshot_every) and the final state for ParaView: FILE.vtkhdf "
+        "(VTKHDF, ParaView 5.12+), FILE.pvd (a .vtp time series) or FILE.vtp (the final state); "
+        "checked like --out",
+    )
+    r.add_argument(
         "--force",
         action="store_true",
         help="replace an existing --out file (never a sweep's results file, a locked file or the "
@@ -123,6 +130,10 @@ def _cmd_run(args) -> int:
         problem = io.output_problem(args.out, force=args.force, inputs=inputs)
         if problem:
             raise SceneError(problem)
+    if args.vtk:
+        problem = _vtk_problem(args.vtk, args.force, inputs, args.out)
+        if problem:
+            raise SceneError(problem)
     with warnings.catch_warnings():  # printed below as 'warning:' lines, once
         warnings.simplefilter("ignore", SolverWarning)
         try:
@@ -147,6 +158,10 @@ def _cmd_run(args) -> int:
                 file=sys.stderr,
             )
             return 2
+    if args.vtk:
+        code = _write_vtk(result, args.vtk, inputs, args.out)
+        if code:
+            return code
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -162,6 +177,41 @@ def _cmd_run(args) -> int:
     if result.status == "timeout":
         print(f"warning: run stopped: {result.message}", file=sys.stderr)
         return 3
+    return 0
+
+
+def _vtk_problem(path: str, force: bool, inputs: tuple, out: str | None) -> str | None:
+    """Why ``--vtk path`` must not be written (one line), or None: what ``--out`` refuses, the
+    ``--out`` file itself and a suffix that names no ParaView format."""
+    from . import io
+    from .vtk import SUFFIXES
+
+    shown = f"--vtk '{path}'"
+    if out and Path(path).resolve() == Path(out).resolve():
+        return f"{shown} is the --out file; allowed: another file name"
+    if Path(path).suffix.lower() not in SUFFIXES and not Path(path).is_dir():
+        return f"{shown}: allowed suffixes: .vtkhdf (VTKHDF, ParaView 5.12+), .pvd (a .vtp time series), .vtp"
+    problem = io.output_problem(path, force=force, inputs=inputs)
+    return problem.replace(f"--out '{Path(path)}'", shown, 1) if problem else None
+
+
+def _write_vtk(result, path: str, inputs: tuple, out: str | None) -> int:
+    """Write the run for ParaView; 0, or the exit status of a failed or redirected write."""
+    from . import vtk
+
+    # as with --out: a target that became protected while the run computed is not replaced
+    problem = _vtk_problem(path, True, inputs, out)
+    target = Path(path)
+    if problem:
+        target = target.with_name(f"{target.stem}.{os.getpid()}{target.suffix}")
+    try:
+        vtk.write(target, vtk.frames_from_result(result))
+    except (OSError, ValueError) as exc:
+        print(f"error: could not write '{target}': {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    if problem:
+        print(f"error: {problem} (it changed while the run computed); written to {target}", file=sys.stderr)
+        return 2
     return 0
 
 
