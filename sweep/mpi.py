@@ -216,6 +216,7 @@ class Progress:
         self.idle_every = max(every, PROGRESS_IDLE_EVERY)
         self.last = 0.0
         self.changed = False
+        self.shown = -1
         self.lock = threading.Lock()
 
     def update(self, failed: bool, force: bool = False) -> None:
@@ -244,6 +245,7 @@ class Progress:
                 return
             self.last = now
             self.changed = False
+            self.shown = self.done
             text = self.line(now)
             if self.tty:
                 filled = int(24 * self.done / self.total) if self.total else 24
@@ -262,7 +264,8 @@ class Progress:
     def close(self) -> None:
         if not self.enabled:
             return
-        self.show(force=True)
+        if self.shown != self.done:  # the last count not shown yet
+            self.show(force=True)
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
@@ -355,6 +358,9 @@ class _Coordinator:
         with self.lock:
             if self.fatal is None:
                 self.fatal = message
+            if abandoned is not None:
+                for r in [r for r, i in self.running.items() if i == abandoned]:
+                    del self.running[r]  # (the grace watch must not abandon it twice)
             if abandoned is not None and self.store is not None:
                 try:  # it did not kill anything: not a suspect on resume
                     self.store.record_abandoned(self.sweep.points[abandoned])
@@ -672,7 +678,7 @@ def _serve_loop(comm, coord: _Coordinator, workers: int) -> None:
                 try:
                     coord.finish(index, row, positions, source, host)
                 except Exception as exc:  # noqa: BLE001 - the row is lost (computed again on resume)
-                    coord.fail(f"sweep stopped at stage 'write' on rank 0: {describe(exc)}")
+                    coord.fail(f"sweep stopped at stage 'write' on rank 0: {describe(exc)}", abandoned=index)
             nxt = hand_out(source, host, pid)
             if nxt is None:
                 comm.send(None, dest=source, tag=TAG_STOP)
@@ -745,10 +751,10 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
         threading.Thread(target=_tick, args=(progress, ticker), daemon=True).start()
     host, pid = socket.gethostname(), os.getpid()
     progress.show(force=True)
-    stage = "point"
+    stage, index = "write", None
     try:
         while True:
-            stage = "write"
+            stage, index = "write", None
             index = coord.next_point(0, host, pid)
             if index is None:
                 break
@@ -760,8 +766,9 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
             stage = "write"
             coord.finish(index, row, positions, 0, host)
     except Exception as exc:  # noqa: BLE001 - stop handing out; the others finish in-flight points
+        # the point in hand did not kill anything: it is no suspect on resume
         coord.fail(f"sweep stopped at stage '{stage}' on rank 0: {describe(exc)}",
-                   abandoned=coord.running.get(0) if stage == "point" else None)
+                   abandoned=index if isinstance(index, int) and index >= 0 else None)
     if server is not None:
         while server.is_alive():
             server.join(timeout=0.5)
