@@ -22,7 +22,10 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     p = OneLineParser(prog="python -m solver", description="Charged cluster-droplet impact simulator.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run a scene (a TOML file or a preset name)")
     r.add_argument("scene", help="scene file or preset name (see 'python -m solver scenes')")
@@ -60,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenes", help="list the built-in presets")
     s = sub.add_parser("show", help="summarise a result file")
-    s.add_argument("path")
+    s.add_argument("path", help="a run file written by 'python -m solver run --out'")
     return p
 
 
@@ -295,7 +298,11 @@ def _cmd_show(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     from .scene import SceneError
 
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    if not (sys.argv[1:] if argv is None else argv):  # no arguments: the usage, not an error line
+        parser.print_help(sys.stderr)
+        return 2
+    args = parser.parse_args(argv)
     try:
         return {"run": _cmd_run, "scenes": _cmd_scenes, "show": _cmd_show}[args.command](args)
     except (SceneError, ValueError, OSError) as exc:

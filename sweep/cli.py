@@ -15,7 +15,10 @@ from solver.cli import OneLineParser
 
 
 def _parser() -> argparse.ArgumentParser:
+    from solver import __version__
+
     p = OneLineParser(prog="python -m sweep", description="MPI parameter sweeps of the droplet solver.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run or resume a sweep (mpiexec -n N python -m sweep run SWEEP --out F)")
     r.add_argument("sweep", help="the sweep file (TOML)")
@@ -48,7 +51,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--csv", action="store_true",
                    help="CSV on stdout, of the same view (per grid point: <figure>_mean and <figure>_se)")
     pl = sub.add_parser("plot", help="charts of the figures of merit and deposit pictures (PNG)")
-    pl.add_argument("results")
+    pl.add_argument("results", help="the results file (HDF5) of `sweep run`; readable while the sweep runs")
     pl.add_argument("--out", required=True, help="folder for the PNG files")
     pl.add_argument("--points", nargs="*", default=None,
                     help="point ids (or indices) whose deposits to draw (default: a few)")
@@ -69,12 +72,13 @@ def _parser() -> argparse.ArgumentParser:
     su = sub.add_parser("submit", help="render a Slurm batch script for a sweep and sbatch it")
     su.add_argument("sweep", help="the sweep file (TOML)")
     su.add_argument("--out", required=True, help="the results file (HDF5)")
-    su.add_argument("--nodes", type=int, default=1)
-    su.add_argument("--ntasks-per-node", type=int, default=2)
+    su.add_argument("--nodes", type=int, default=1, help="Slurm nodes (default 1)")
+    su.add_argument("--ntasks-per-node", type=int, default=2,
+                    help="MPI ranks per node, one per core (default 2)")
     su.add_argument("--time", default="01:00:00", help="time limit HH:MM:SS (or D-HH:MM:SS)")
-    su.add_argument("--partition", default=None)
-    su.add_argument("--account", default=None)
-    su.add_argument("--job-name", default=None)
+    su.add_argument("--partition", default=None, help="Slurm partition (default: the cluster's default)")
+    su.add_argument("--account", default=None, help="Slurm account to charge (default: the user's default)")
+    su.add_argument("--job-name", default=None, help="Slurm job name (default: sweep-<the sweep's name>)")
     su.add_argument("--requeue", action="store_true",
                     help="checkpoint before the time limit and requeue until the sweep is complete")
     su.add_argument("--python", default=None,
@@ -95,7 +99,11 @@ def _seconds(option: str, value: float, low: float, low_open: bool = False, high
 def main(argv: list[str] | None = None) -> int:
     from .grid import SweepError
 
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    if not (sys.argv[1:] if argv is None else argv):  # no arguments: the usage, not an error line
+        parser.print_help(sys.stderr)
+        return 2
+    args = parser.parse_args(argv)
     try:
         if args.command == "run":
             if args.threads < 1:

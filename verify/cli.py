@@ -33,7 +33,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--out", required=True, type=Path, help="output folder (created if missing)")
     r.add_argument("--quick", action="store_true", help="the CI-sized report (about 2 minutes on 2 cores)")
-    r.add_argument("--only", default="", help="comma-separated case names (default: all)")
+    from .cases import NAMES
+
+    r.add_argument(
+        "--only",
+        default="",
+        metavar="CASE[,CASE...]",
+        help="comma-separated case names (default: all): " + ", ".join(NAMES),
+    )
     r.add_argument(
         "--no-studies", action="store_true", help="skip the convergence/stability/work-precision studies"
     )

@@ -1,0 +1,65 @@
+"""Help and defaults of the command lines (``python -m solver``, ``sweep``, ``verify``): every
+argument has help text, no arguments print the usage, ``--version``, the case names in
+``verify report --help``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import solver
+from solver import cli as solver_cli
+from sweep import cli as sweep_cli
+from verify import cli as verify_cli
+from verify.cases import NAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT)
+    return subprocess.run([sys.executable, "-m", *args], env=env, capture_output=True, text=True, timeout=120)
+
+
+def _actions(parser: argparse.ArgumentParser, where: str):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _actions(sub, f"{where} {name}")
+        elif not isinstance(action, argparse._HelpAction):
+            yield where, action
+
+
+@pytest.mark.parametrize("module", [solver_cli, sweep_cli, verify_cli], ids=["solver", "sweep", "verify"])
+def test_every_argument_has_help(module):
+    missing = [
+        f"{where} {'/'.join(a.option_strings) or a.dest}"
+        for where, a in _actions(module._parser(), f"python -m {module.__name__.split('.')[0]}")
+        if not (a.help and a.help.strip()) and a.help != argparse.SUPPRESS
+    ]
+    assert not missing, missing
+
+
+@pytest.mark.parametrize("prog", ["solver", "sweep"])
+def test_no_arguments_print_the_usage(prog):
+    proc = run(prog)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith(f"usage: python -m {prog}") and "Traceback" not in proc.stderr
+    assert "run" in proc.stderr  # the subcommands are listed
+
+
+@pytest.mark.parametrize("prog", ["solver", "sweep"])
+def test_version(prog):
+    proc = run(prog, "--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"python -m {prog} {solver.__version__}"
+
+
+def test_verify_only_lists_the_cases():
+    text = " ".join(run("verify", "report", "-h").stdout.split())
+    assert all(name in text for name in NAMES)
