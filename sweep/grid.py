@@ -240,7 +240,7 @@ def _read_base(base: str, base_path: str) -> dict:
 
 def _count_check(what: str, count: int) -> None:
     if count > MAX_POINTS:
-        raise SweepError(f"sweep file: {what} give {count} points; allowed: at most {MAX_POINTS} points "
+        raise SweepError(f"sweep file: {what}: {count} points; allowed: at most {MAX_POINTS} points "
                          f"per sweep (split it into several sweeps)")
 
 
