@@ -1,4 +1,4 @@
-"""Command line: ``python -m solver {run, scenes, show}``.
+"""Command line: ``python -m solver {run, scenes, keys, show}``.
 
 Exit status: 0 done, 1 the run failed (diverged; what it had is written), 2 bad input
 (one-line error, nothing run), 3 the run stopped at its budget (status ``timeout``).
@@ -62,6 +62,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenes", help="list the built-in presets")
+    sub.add_parser(
+        "keys",
+        help="list every scene key with its type, default, unit and allowed values",
+        description="Every key of a scene file (and of --set), generated from the scene's definitions "
+        "(solver/scene/tables.py) and its checks (solver/scene/validate.py).",
+    )
     s = sub.add_parser("show", help="summarise a result file")
     s.add_argument("path", help="a run file written by 'python -m solver run --out'")
     return p
@@ -267,6 +273,16 @@ def _cmd_scenes(args) -> int:
     return 0
 
 
+def _cmd_keys(args) -> int:
+    from .scene.keys import format_keys
+
+    try:
+        print(format_keys(), flush=True)
+    except BrokenPipeError:  # `solver keys | head`: the reader left; not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 0
+
+
 def _cmd_show(args) -> int:
     from .io import read_result
 
@@ -304,7 +320,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "scenes": _cmd_scenes, "show": _cmd_show}[args.command](args)
+        commands = {"run": _cmd_run, "scenes": _cmd_scenes, "keys": _cmd_keys, "show": _cmd_show}
+        return commands[args.command](args)
     except (SceneError, ValueError, OSError) as exc:
         print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2

@@ -314,3 +314,44 @@ TABLES: dict[str, type] = {
 OPTIONAL_TABLES = ("near_field", "spring", "field", "wall", "contact")
 TOP_KEYS = ("name", "description", "duration", "seed", "analysis")
 _TOP_DEFAULTS: dict[str, Any] = {"name": "", "description": "", "duration": 1.0, "seed": 0, "analysis": ""}
+
+#: the unit of every scene key, "table.key" (top-level keys by name), for ``python -m solver
+#: keys``: SI; "1" dimensionless, "radii" a fraction of the (smaller) particle radius, ""
+#: not a quantity (names, choices, switches, counts, indices). tests/test_keys.py checks
+#: that every field of the dataclasses above has an entry and every entry a field.
+UNITS: dict[str, str] = {
+    "name": "", "description": "", "duration": "s", "seed": "", "analysis": "",
+    "particles.generator": "", "particles.count": "", "particles.radius": "m",
+    "particles.density": "kg/m^3", "particles.charge": "C", "particles.velocity": "m/s",
+    "particles.center": "m", "particles.sphere_radius": "m", "particles.max_attempts": "",
+    "particles.positions": "m", "particles.velocities": "m/s", "particles.radii": "m",
+    "particles.charges": "C",
+    "near_field.alpha1": "N m^beta1", "near_field.beta1": "1", "near_field.alpha2": "N m^beta2",
+    "near_field.beta2": "1", "near_field.augment_alpha": "N m^-augment_beta",
+    "near_field.augment_beta": "1", "near_field.augment_delta": "1 (of a_i + a_j)",
+    "spring.pairs": "", "spring.stiffness": "N/m", "spring.rest_length": "m",
+    "field.E": "N/C", "field.B": "T", "field.E_from_x": "m",
+    "wall.x": "m", "wall.facing": "", "wall.penalty_stiffness": "N/m^penalty_exponent",
+    "wall.penalty_exponent": "1", "wall.window": "m",
+    "contact.restitution": "1", "contact.restitution_min": "1", "contact.v_star": "m/s",
+    "contact.law": "", "contact.friction_static": "1", "contact.friction_dynamic": "1",
+    "contact.gamma": "1 (of the step)", "contact.skin": "radii", "contact.slop": "radii",
+    "contact.bias": "1 (of the overlap per step)", "contact.solver": "", "contact.max_passes": "",
+    "contact.max_passes_load": "", "contact.pass_tolerance": "1 (relative)", "contact.relaxation": "1",
+    "contact.position_tolerance": "radii per step", "contact.rule": "", "contact.particles": "",
+    "contact.wall": "", "contact.model": "", "contact.stiffness": "N/m", "contact.max_overlap": "radii",
+    "contact.approach_speed": "m/s", "contact.tangential_stiffness": "1 (of k_n)",
+    "contact.tangential_damping": "1 (of c_n)", "contact.substep_fraction": "1 (of the contact time)",
+    "contact.neighbour_skin": "radii",
+    "integrator.method": "", "integrator.phi": "1", "integrator.dt0": "s", "integrator.dt_max": "s",
+    "integrator.dt_min": "s", "integrator.tol": "1", "integrator.k_desired": "iterations",
+    "integrator.p": "1", "integrator.max_iterations": "", "integrator.max_rejections": "",
+    "integrator.growth_max": "1", "integrator.reject_shrink": "1", "integrator.impulse_entry": "",
+    "integrator.step_law": "", "integrator.predictor": "", "integrator.field_edge": "",
+    "integrator.resolution_steps": "steps", "integrator.outer_displacement": "radii",
+    "integrator.outer_dt": "s", "integrator.step_limits": "", "integrator.closing_displacement": "radii",
+    "integrator.slide_tolerance": "radii",
+    "output.d_tar": "m", "output.snapshot_every": "steps", "output.trace": "",
+    "output.ledger_every": "steps",
+    "budget.wall_time": "s", "budget.max_steps": "steps",
+}  # fmt: skip
