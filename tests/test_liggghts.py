@@ -70,9 +70,12 @@ def test_input_script_freezes_rotation_clips_and_puts_the_field_in_a_region():
     assert "fix field all addforce 1000.0 0.0 0.0 region field" in text
     assert text.count("create_atoms 1 single") == 200
     assert text.count("\nrun ") == 2  # one run, then run 0 for the dump (no chunks: see input_script)
-    # the same initial state as ours, the step is our sub-step while the particles arrive
+    # the same initial state as ours; the step is half our sub-step while the particles arrive
     assert np.array_equal(s.positions, initial_state(sc).R.T)
-    assert s.dt == pytest.approx(min(0.05 * T_C, 0.025 * 0.2 * A / 50.0), rel=1e-12)
+    k_default = soft.stiffness_for_overlap(MASS / 2, 50.0, 0.1 * A)  # the preset's 10 % at 50 m/s
+    assert s.materials.k_n == pytest.approx(k_default, rel=1e-12)
+    t_c = math.pi * math.sqrt(MASS / 2 / k_default)
+    assert s.dt == pytest.approx(case.LIGGGHTS_STEP * min(t_c / 40, 0.025 * 0.2 * A / 50.0), rel=1e-12)
     assert s.steps == round(0.1 / s.dt)
 
 
@@ -112,7 +115,7 @@ def test_lattice_deposit_has_about_six_contacts_per_particle():
 @pytest.mark.parametrize("kind", ["pair", "wall"])
 def test_binary_restitution_of_both_codes(e, kind):
     # t_c/160: ours within 1e-3 (second order), LIGGGHTS's mean over arrival phases within 1 %
-    # (first order: 5 % low at t_c/20 for e = 0.2)
+    # (first order: 4 % low at t_c/40 for e = 0.2)
     b = case.binary(e, kind, 10.0, 1 / 160, phases=4)
     assert b["ours"] == pytest.approx(e, rel=1e-3)
     assert b["liggghts_mean"] == pytest.approx(e, rel=1e-2)

@@ -68,6 +68,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import resource
 import shutil
 import subprocess
 import tempfile
@@ -362,7 +363,8 @@ class Output:
     loop_seconds: list  # "Loop time" of every run command
     loop_steps: list
     stdout: str
-    seconds: float
+    seconds: float  # wall time of the process
+    cpu_seconds: float  # its CPU time (user + system)
 
 
 def parse_dump(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -404,6 +406,7 @@ def run(
         dump = Path(tmp) / "final.dump"
         script.write_text(input_script(s, str(dump), extra))
         t0 = time.perf_counter()
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         proc = subprocess.run(
             [exe, "-in", str(script), "-log", "none", "-echo", "none"],
             cwd=tmp,
@@ -413,12 +416,16 @@ def run(
             env={**os.environ, "OMPI_MCA_btl_vader_single_copy_mechanism": "none", **(env or {})},
         )
         seconds = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         if proc.returncode != 0 or not dump.exists():
             tail = (proc.stdout + proc.stderr)[-2000:]
             raise RuntimeError(f"liggghts failed (exit {proc.returncode}):\n{tail}")
         ids, P, V = parse_dump(dump)
     loops = _LOOP.findall(proc.stdout)
-    return Output(ids, P, V, [float(a) for a, _ in loops], [int(b) for _, b in loops], proc.stdout, seconds)
+    return Output(
+        ids, P, V, [float(a) for a, _ in loops], [int(b) for _, b in loops], proc.stdout, seconds, cpu
+    )
 
 
 # --------------------------------------------------------------------------- speed
@@ -531,13 +538,17 @@ def ns_per_particle_step(
       m/s, field from x = wall_x - 1; without the near field the deposit is a spread layer
       (about 3 contacts per particle);
     * ``deposit = "lattice"``: :func:`lattice_deposit` (10^3 spheres, 5.5 contacts per
-      particle), at rest, field everywhere.
+      particle, squeezed across so that each lateral contact pushes a tenth of ``force``,
+      which friction holds), at rest, field everywhere.
 
     After ``settle`` s at the step dt (s) the deposit is at rest; then ``steps`` more steps are
     timed by LIGGGHTS's own "Loop time" of that run (start-up and settling excluded). Mind
     subnormals (NOTES.md): ``flush_subnormals`` None measures both, as is and with FTZ/DAZ set
     in MXCSR by an LD_PRELOADed library (skipped where there is no C compiler: see "note");
     True only the latter, False only the former.
+
+    The loop time is wall-clock: on a loaded machine it includes the time LIGGGHTS waited for
+    a core (``Output.cpu_seconds`` has the CPU time of a whole run, for a subtraction).
 
     Returns {"ns_per_particle_step" (as is, or None), "ns_per_particle_step_ftz" (or None),
     "wall_s", "wall_s_ftz" (the timed loops), "contacts_per_particle" (2 x touching pairs +
@@ -555,7 +566,8 @@ def ns_per_particle_step(
         V = np.tile([speed, 0.0, 0.0], (P.shape[0], 1))
         x_from = wall_x - 1.0 if x_from is None else x_from
     elif deposit == "lattice":
-        P = lattice_deposit(10, radius, wall_x)
+        # lateral overlaps whose force (k_n x overlap) is a tenth of the load: held by friction
+        P = lattice_deposit(10, radius, wall_x, squeeze=0.1 * force / (k_n * 2.0 * radius))
         V = np.zeros_like(P)
         x_from = -math.inf if x_from is None else x_from
     else:
@@ -651,6 +663,11 @@ def liggghts_ns_per_particle_step(
     is needed; otherwise RuntimeError). For a settled deposit, where subnormals matter, and
     both figures at once, see :func:`ns_per_particle_step`. Raises RuntimeError without
     liggghts.
+
+    Mind that block: its lateral overlaps of 0.2 % of a radius push k_n delta = 1e6 N, 100x
+    the load, so it is not at rest and flies apart (LIGGGHTS: 5.5 contacts per particle after
+    50 steps, 0.8 after 210, none after 1010), and most timed steps have few contacts. A
+    block that stays loaded: ``ns_per_particle_step(k_n, dt, deposit="lattice")``.
     """
     mass = density * 4.0 / 3.0 * math.pi * radius**3
     if k_n is None:

@@ -5,7 +5,7 @@ The reference scene is run *without the near field* (LIGGGHTS has no such pair l
 codes from the same RSA packing (``solver.state.initial_state`` of each seed), with the
 same masses, radii, field force (q E where x >= 5, ``fix addforce`` in a region), wall
 (``fix wall/gran`` plane x = 6), rotation frozen (``fix nve``) and linear spring-dashpot:
-k_n from ``contact.max_overlap`` = 0.05 at ``contact.approach_speed`` = 50 m/s, k_t = 2/7
+k_n from ``contact.max_overlap`` = 0.1 at ``contact.approach_speed`` = 50 m/s, k_t = 2/7
 k_n, c_n = 2 zeta sqrt(k_n m_eff) for pairs (m_eff = m/2) and the wall (m_eff = m), the
 normal force clipped at zero in both (LIGGGHTS: ``limitForce on``).
 
@@ -25,16 +25,20 @@ Choices, and why:
   the spring part is within it, e.g. in every contact's first step), ours is; with c_t = c_n
   the deposits differ by a third in mean d for that reason (the sliding rows show it on
   one sphere), with c_t = 0 the two tangential laws are the same;
-* LIGGGHTS at a fixed step, our sub-step at the start (t_c ``substep_fraction``, capped so
-  that the fastest particle moves 2.5 % of the neighbour skin per sub-step, as ours is while
-  the particles arrive).
+* LIGGGHTS at a fixed step, half our sub-step at the start (ours: t_c ``substep_fraction``,
+  capped so that the fastest particle moves 2.5 % of the neighbour skin per sub-step, i.e.
+  5e-6 s = t_c/63 while the particles arrive): LIGGGHTS's error in e is first order, 2 % at
+  our step for e = 0.2 (ours 0.1 %), enough to move the deposited fraction at 0.1 s by a
+  combined standard error; at half the step it is 1 %.
 
 Rows:
 
 * binary impacts, the first thing to get right: a head-on pair and a wall impact at 10 m/s,
-  e of both codes at t_c/20 and t_c/160 against the law's e (LIGGGHTS averaged over arrival
-  phases: its error is first order in the step and depends on the phase; the spread is in
-  the row's notes). Ours is second order (start-of-contact correction);
+  e of both codes at t_c/40 (the setting's sub-step) and t_c/160 against the law's e
+  (LIGGGHTS averaged over arrival phases: its error is first order in the step and depends
+  on the phase; the spread is in the row's notes), and the observed order of each code's
+  error in e between the two steps: 2 for ours (start-of-contact correction), 1 for
+  LIGGGHTS;
 * sliding on the wall (docs/model.md 8.1) with c_t = 0 in both codes, within 0.5 %;
 * the ensembles (8 seeds): for the remaining and the deposited particles, the deposition
   fraction (d <= d_tar), the layer thickness x_wall - mean x, std x, mean d and std d; the
@@ -61,7 +65,7 @@ from solver.laws import soft as soft_laws
 from solver.state import initial_state
 
 from .. import liggghts_bench as lg
-from ..common import CaseResult, row, scene
+from ..common import CaseResult, observed_order, row, scene
 
 SECTION = "10"
 RESTITUTIONS = (0.5, 0.2)
@@ -70,6 +74,9 @@ SEEDS = tuple(range(1, 9))
 #: the figures compared, per population; floors: fractions 0.01, lengths 0.002 m [docs/model.md 10]
 FIGURES = {"deposition_fraction": 0.01, "x_from_wall": 0.002, "std_x": 0.002, "mean_d": 0.002, "std_d": 0.002}
 POPULATIONS = ("remaining", "deposited")
+#: LIGGGHTS's step as a fraction of our sub-step at the start: its restitution's error is first
+#: order (2 % low at our t_c/63 for e = 0.2, ours 0.1 %), so it runs at half our step
+LIGGGHTS_STEP = 0.5
 WHY_ENSEMBLE = (
     "docs/model.md 10: ensemble means within two combined standard errors (floors 0.01 for "
     "fractions, 0.002 m for lengths); score = worst |difference| / allowed <= 1"
@@ -77,16 +84,19 @@ WHY_ENSEMBLE = (
 
 
 def soft_settings(restitution: float, quick: bool, tangential_damping: float = 0.0) -> dict:
-    """Overrides of ``cluster-impact`` for the comparison: no near field, soft contacts at
-    5 % overlap for 50 m/s, constant e, mu_s = mu_d, c_t = ``tangential_damping`` c_n (0 by
-    default: LIGGGHTS's tangential dashpot is not Coulomb-limited); quick: 200 particles, 0.1 s."""
+    """Overrides of ``cluster-impact`` for the comparison: no near field, the preset's soft
+    contacts written out (10 % overlap for 50 m/s, sub-steps of t_c/40: the setting ``soft``,
+    pinned here so that the comparison does not move with the preset), constant e, mu_s =
+    mu_d, c_t = ``tangential_damping`` c_n (0 by default: LIGGGHTS's tangential dashpot is
+    not Coulomb-limited); quick: 200 particles, 0.1 s."""
     out = {
         "contact.tangential_damping": tangential_damping,
         "near_field": None,
         "contact.model": "soft",
         "integrator.method": "respa",
         "contact.approach_speed": 50.0,
-        "contact.max_overlap": 0.05,
+        "contact.max_overlap": 0.1,
+        "contact.substep_fraction": 0.025,
         "contact.law": "constant",
         "contact.restitution": restitution,
         "contact.friction_static": FRICTION,
@@ -141,7 +151,7 @@ def liggghts_setup(sc: solver.Scene, dt: float | None = None) -> lg.Setup:
         tangential_damping=c.tangential_damping == 1.0,
     )
     if dt is None:
-        dt = substep(sc, state)
+        dt = LIGGGHTS_STEP * substep(sc, state)
     force = None
     x_from = -math.inf
     if sc.field is not None and any(sc.field.E):
@@ -347,7 +357,7 @@ def binary(restitution: float, kind: str, speed: float, fraction: float, phases:
     steps = int(3.0 * t_c / h) + 20
     es = []
     for k in range(phases):
-        lead = speed * (5.0 + k / phases) * h  # the gap closes after 5 + k/phases steps
+        lead = speed * (5.0 + (k + 0.5) / phases) * h  # the gap closes within step 6 (not on a boundary)
         if kind == "pair":
             s = lg.Setup(
                 np.array([[0.0, 0, 0], [2 * a + lead, 0, 0]]),
@@ -425,11 +435,11 @@ def sliding(tangential_damping: float, speed: float = 5.0) -> dict:
 
 #: sub-step fractions of t_c of the binary rows, with the tolerances (relative error of e)
 #: of ours (second order, with its start-of-contact correction) and of LIGGGHTS (first order)
-BINARY_STEPS = {1 / 20: (0.01, 0.06), 1 / 160: (1e-3, 0.01)}
+BINARY_STEPS = {1 / 40: (3e-3, 0.05), 1 / 160: (1e-3, 0.01)}
 WHY_BINARY = (
     "the clipped model's e is the law's; sub-step error second order for ours (start-of-contact "
-    "correction), first order for LIGGGHTS (dashpot at the half-step velocity): measured 0.8 % and 5 % "
-    "at t_c/20, 1e-4 and 0.7 % at t_c/160 (e = 0.2)"
+    "correction), first order for LIGGGHTS (dashpot at the half-step velocity): measured 1.8e-3 and "
+    "3.3 % at t_c/40, 1.1e-4 and 0.8 % at t_c/160 (head-on, e = 0.2)"
 )
 
 
@@ -478,6 +488,29 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
                             f"over the phases {b['liggghts_min']:.4f} to {b['liggghts_max']:.4f} "
                             f"({b['model']})"
                         ),
+                    )
+                )
+            # the observed order of the error in e between the two sub-steps
+            pair_of = [b for b in data["binary"] if b["kind"] == kind and b["e_law"] == e]
+            steps = [b["substep_fraction"] for b in pair_of]
+            for code, key, order in (("ours", "ours", 2.0), ("LIGGGHTS", "liggghts_mean", 1.0)):
+                errors = [abs(b[key] / e - 1.0) for b in pair_of]
+                fit = observed_order(steps, errors)["fit"]
+                cr.rows.append(
+                    row(
+                        f"{what} at 10 m/s, e = {e:g}: {code}'s observed order of the error in e "
+                        f"(t_c/{1 / steps[0]:g} to t_c/{1 / steps[-1]:g})",
+                        order,
+                        fit,
+                        0.15,
+                        kind="absolute",
+                        section=SECTION,
+                        justification=(
+                            "ours: velocity Verlet with the start-of-contact correction (2); "
+                            "LIGGGHTS: dashpot at the half-step velocity (1); 0.15 is the issue's "
+                            "bound on observed orders"
+                        ),
+                        extra={"errors": errors, "substep_fractions": steps},
                     )
                 )
     for damping in (0.0, 1.0):
