@@ -63,3 +63,25 @@ def test_version(prog):
 def test_verify_only_lists_the_cases():
     text = " ".join(run("verify", "report", "-h").stdout.split())
     assert all(name in text for name in NAMES)
+
+
+def test_readme_example_outputs_are_ignored():
+    names = ["results.h5", "run.h5", "charts/x.png", "vq/index.html", "run.vtkhdf", "deposit.vtkhdf"]
+    proc = subprocess.run(
+        ["git", "check-ignore", *names], cwd=ROOT, capture_output=True, text=True, timeout=30
+    )
+    if proc.returncode == 128:
+        pytest.skip("not a git checkout")
+    assert proc.stdout.split() == names
+
+
+def test_readme_slurm_example_of_the_paper_study_is_accepted():
+    readme = (ROOT / "README.md").read_text()
+    start = readme.index("python -m sweep submit examples/paper-sweep.toml")
+    command = readme[start : readme.index("```", start)].replace("\\\n", " ").split()
+    assert "--nodes" in command and command[command.index("--nodes") + 1] == "1"
+    args = [a for a in command[3:] if a not in ("[--dry-run]", "[--requeue]")]
+    args[args.index("--out") + 1] = "/tmp/paper-readme-example.h5"
+    proc = run("sweep", *args, "--dry-run")
+    assert proc.returncode == 0, proc.stderr
+    assert "#SBATCH --nodes=1" in proc.stdout
