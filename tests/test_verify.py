@@ -25,12 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 #: failing rows (by name prefix) caused by solver bugs, with what is wrong
-KNOWN_SOLVER_FAILURES = {
-    "cluster-impact E=": (
-        "cluster-impact figures of merit drift with dt (inelastic cascades): no dt-converged "
-        "reference; the default is outside two combined SE of the dt_max/16 one"
-    ),
-}
+KNOWN_SOLVER_FAILURES: dict[str, str] = {}
 
 
 def _known(name: str) -> bool:
@@ -46,7 +41,7 @@ def quick(tmp_path_factory):
         text=True,
         env=ENV,
         cwd=ROOT,
-        timeout=900,
+        timeout=1800,
     )
     return out, proc
 
@@ -61,7 +56,9 @@ def test_quick_report_writes_everything(quick):
         assert (out / chart["file"]).stat().st_size > 5000, chart
         assert chart["reading"]
         assert chart["file"] in (out / "index.html").read_text()
-    assert results["summary"]["seconds"] < 300  # about 2 minutes on 2 cores, with room for a slow runner
+    # a hang guard, not a speed test: about 4 minutes on 2 idle cores (the cluster_ensemble
+    # case runs the quick reference study, ~20 ensembles of 8 runs)
+    assert results["summary"]["seconds"] < 1500
     assert "rows passed" in proc.stdout
     again = subprocess.run(
         [sys.executable, "-m", "verify", "render", "--out", str(out)],
