@@ -427,3 +427,29 @@ def case_chart(case: dict, out: Path) -> dict:
             else "No setting is accurate at every field."
         ),
     }
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m verify.studies.reference", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("size", choices=tuple(SIZES), help="quick (CI), medium or full (hours of CPU)")
+    parser.add_argument("--workers", type=int, default=1, help="processes per ensemble (default 1)")
+    parser.add_argument("--cache", default="docs/verification/ensembles", help="folder of stored ensembles")
+    parser.add_argument("--out", default="docs/verification", help="folder for reference-SIZE.json and .png")
+    args = parser.parse_args(argv)
+    global WORKERS
+    WORKERS = max(1, args.workers)
+    out = study(args.size, cache=Path(args.cache), log=lambda m: print(m, flush=True))
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"reference-{args.size}.json").write_text(json.dumps(out, default=float, indent=1))
+    chart(out, folder / f"reference-{args.size}.png")
+    print(json.dumps(out["cheapest_accurate"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
