@@ -30,6 +30,11 @@ def load(path: str | Path, history: bool = False) -> pd.DataFrame:
         with h5py.File(path, "r", locking=False) as f:
             if f.attrs.get("format") != FORMAT:
                 raise SweepError(f"'{path}' is not a sweep results file")
+            if "results" not in f:
+                raise SweepError(
+                    f"'{path}' is a sweep file without results (left half-created by an older "
+                    f"version; run the sweep again to rebuild it)"
+                )
             table = f["results"][()]
     except OSError as exc:
         raise SweepError(f"results file '{path}': cannot read it ({' '.join(str(exc).split())})") from None
@@ -97,8 +102,13 @@ def wall_geometry(path: str | Path, frame: pd.DataFrame) -> pd.DataFrame:
             scene = None  # the definition does not match the file
         wall = getattr(scene, "wall", None)
         radius = scene.particles.radius if scene is not None else math.nan
-        rows.append((wall.x if wall is not None else math.nan,
-                     float(wall.facing) if wall is not None else math.nan, radius))
+        rows.append(
+            (
+                wall.x if wall is not None else math.nan,
+                float(wall.facing) if wall is not None else math.nan,
+                radius,
+            )
+        )
     return pd.DataFrame(rows, columns=["wall_x", "wall_facing", "radius"], index=frame.index)
 
 
@@ -114,4 +124,4 @@ def positions(path: str | Path, point_id: str) -> np.ndarray:
         if rec["status"] != b"done":
             raise SweepError(f"point '{point_id}' is not done (status {rec['status'].decode()})")
         start, count = int(rec["positions_offset"]), int(rec["positions_count"])
-        return f["positions"][start:start + count]
+        return f["positions"][start : start + count]

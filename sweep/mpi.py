@@ -96,14 +96,21 @@ def launch_problem(size: int, rank: int, env=os.environ) -> str | None:
     for name in ("SLURM_STEP_NUM_TASKS", "SLURM_NTASKS", "PMI_SIZE", "OMPI_COMM_WORLD_SIZE"):
         value = env.get(name)
         if value and value.isdigit() and int(value) > size:
-            hint = ("start it with 'srun --mpi=pmi2' (or mpiexec inside the job)" if name.startswith("SLURM")
-                    else "the MPI that started it is not the one mpi4py uses")
-            return (f"mis-launched: {name}={value} tasks but this MPI communicator has {size} rank(s), so "
-                    f"{value} independent copies would run the same sweep; {hint}")
+            hint = (
+                "start it with 'srun --mpi=pmi2' (or mpiexec inside the job)"
+                if name.startswith("SLURM")
+                else "the MPI that started it is not the one mpi4py uses"
+            )
+            return (
+                f"mis-launched: {name}={value} tasks but this MPI communicator has {size} rank(s), so "
+                f"{value} independent copies would run the same sweep; {hint}"
+            )
     procid = env.get("SLURM_PROCID")
     if procid and procid.isdigit() and size == 1 and int(procid) > 0:
-        return (f"mis-launched: SLURM_PROCID={procid} but MPI rank {rank} of {size}; start it with "
-                f"'srun --mpi=pmi2'")
+        return (
+            f"mis-launched: SLURM_PROCID={procid} but MPI rank {rank} of {size}; start it with "
+            f"'srun --mpi=pmi2'"
+        )
     return None
 
 
@@ -232,8 +239,10 @@ class Progress:
         left = self.total - self.done
         rate = 60.0 * self.session_done / elapsed if elapsed > 0 and self.session_done else 0.0
         eta = "0 s" if left <= 0 else (_duration(60.0 * left / rate) if rate > 0 else "-")
-        return (f"{self.done}/{self.total} points, {self.failed} failed, elapsed {_duration(elapsed)}, "
-                f"ETA {eta}, {rate:.3g} points/min")
+        return (
+            f"{self.done}/{self.total} points, {self.failed} failed, elapsed {_duration(elapsed)}, "
+            f"ETA {eta}, {rate:.3g} points/min"
+        )
 
     def show(self, force: bool = False) -> None:
         if not self.enabled:
@@ -283,8 +292,9 @@ def _say(show: bool, text: str) -> None:
 class _Coordinator:
     """State shared by rank 0's threads: the queue, the store, the stop flag."""
 
-    def __init__(self, sweep: Sweep, store: Store, order: list[int], attempts: dict, progress: Progress,
-                 grace: float):
+    def __init__(
+        self, sweep: Sweep, store: Store, order: list[int], attempts: dict, progress: Progress, grace: float
+    ):
         self.sweep = sweep
         self.store = store
         self.queue = list(order)
@@ -349,8 +359,10 @@ class _Coordinator:
         if not self.stopping.is_set():
             self.stop_time = time.time()
             self.stopping.set()
-            self.progress.note(f"sweep: {why}: no more points are handed out; in-flight points may finish "
-                               f"within {self.grace:g} s")
+            self.progress.note(
+                f"sweep: {why}: no more points are handed out; in-flight points may finish "
+                f"within {self.grace:g} s"
+            )
 
     def fail(self, message: str, abandoned: int | None = None) -> None:
         """An error stops the sweep: no more points are handed out, in-flight ones may finish
@@ -385,9 +397,13 @@ def _plan(sweep: Sweep, store: Store, retry_failed: bool, only: int | None) -> t
             continue
         if st is None and attempts.get(p.id, 0) >= POISON_ATTEMPTS:
             # it was started twice and never finished: it kills its process; do not run it again
-            row = {"point_id": p.id, "status": "failed", "version": code_version(),
-                   "message": f"killed its process {attempts[p.id]} times (started, never finished); "
-                              f"rerun with --retry-failed after fixing the cause"}
+            row = {
+                "point_id": p.id,
+                "status": "failed",
+                "version": code_version(),
+                "message": f"killed its process {attempts[p.id]} times (started, never finished); "
+                f"rerun with --retry-failed after fixing the cause",
+            }
             store.write_row(p, row, None, -1, host, attempts[p.id])
             already += 1
             continue
@@ -410,9 +426,30 @@ def _warm_up(sweep: Sweep) -> None:
     scene = scene_from_dict(base)
     if scene.particles.generator == "rsa-sphere":
         scene = scene.replace(**{"particles.count": min(scene.particles.count, 20)})
+    scenes = [scene]
+    if scene.contact is not None and scene.wall is not None:
+        # the droplet starts apart, so its two steps touch no contact kernel: two spheres
+        # touching each other and the wall, pressed on it, do (soft sub-steps included)
+        a = scene.particles.radius
+        x = scene.wall.x + scene.wall.facing * a * 1.0005
+        touching = {
+            "particles": {
+                "generator": "list",
+                "radius": a,
+                "density": scene.particles.density,
+                "charge": scene.particles.charge,
+                "positions": [[x, 0.0, 0.0], [x + scene.wall.facing * 2.001 * a, 0.0, 0.0]],
+                "velocities": [[-scene.wall.facing * 1.0, 0.5, 0.0], [-scene.wall.facing * 2.0, 0.0, 0.0]],
+            },
+            "duration": 2e-3,
+            "budget": {"max_steps": 3},
+            "output": {"d_tar": 1.0},
+        }
+        scenes.append(scene_from_dict({**scene.to_dict(), **touching}))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SolverWarning)
-        solver.run(scene)
+        for warm in scenes:
+            solver.run(warm)
 
 
 def _inject_fault(point) -> None:
@@ -433,26 +470,61 @@ def _run(sweep: Sweep, index: int, rank: int = 0):
 # ---------------------------------------------------------------- the start-up stages
 
 
-def run_sweep(sweep_path: str, out: str, force: bool = False, retry_failed: bool = False,
-              threads: int = 1, progress: bool = True, grace: float = 60.0, only: int | None = None,
-              flush_interval: float | None = None, progress_every: float = PROGRESS_EVERY) -> int:
+def run_sweep(
+    sweep_path: str,
+    out: str,
+    force: bool = False,
+    retry_failed: bool = False,
+    threads: int = 1,
+    progress: bool = True,
+    grace: float = 60.0,
+    only: int | None = None,
+    flush_interval: float | None = None,
+    progress_every: float = PROGRESS_EVERY,
+) -> int:
     comm = _comm()
     # A stop request can come while the sweep still loads, plans or compiles (a minute on a
     # cold cache): remember it from now on (after MPI's own handlers are installed), and let
     # the lead act on it as soon as it starts handing out points.
     early_stop: list[str] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: early_stop.append(signal.Signals(signum).name))
-                for sig in (signal.SIGTERM, signal.SIGUSR1)}
+    previous = {
+        sig: signal.signal(sig, lambda signum, frame: early_stop.append(signal.Signals(signum).name))
+        for sig in (signal.SIGTERM, signal.SIGUSR1)
+    }
     try:
-        return _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace, only,
-                      flush_interval, progress_every, early_stop)
+        return _start(
+            comm,
+            sweep_path,
+            out,
+            force,
+            retry_failed,
+            threads,
+            progress,
+            grace,
+            only,
+            flush_interval,
+            progress_every,
+            early_stop,
+        )
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
 
-def _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace, only, flush_interval,
-           progress_every, early_stop) -> int:
+def _start(
+    comm,
+    sweep_path,
+    out,
+    force,
+    retry_failed,
+    threads,
+    progress,
+    grace,
+    only,
+    flush_interval,
+    progress_every,
+    early_stop,
+) -> int:
     size = comm.Get_size() if comm is not None else 1
     rank = comm.Get_rank() if comm is not None else 0
     show = progress and rank == 0
@@ -498,8 +570,11 @@ def _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace,
         store = Store(out, sweep, force=force)
         opened.append(store)
         if remove_stale:
-            _say(show, f"sweep: removed {len(remove_stale)} stale MPICH shared-memory segment(s) of killed "
-                       f"jobs from {SHM_DIR}")
+            _say(
+                show,
+                f"sweep: removed {len(remove_stale)} stale MPICH shared-memory segment(s) of killed "
+                f"jobs from {SHM_DIR}",
+            )
         if store.rebuilt:
             _say(show, f"sweep: {out} was left half-created by an earlier run (no results in it); rebuilt it")
         # batch the writes only where one writer could not keep up with every rank; after
@@ -526,16 +601,22 @@ def _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace,
     failure, prints = _agree(comm, failure, fingerprint)
     if failure is None and any(fp != prints[0] for fp in prints):
         odd = [k for k, fp in enumerate(prints) if fp != prints[0]]
-        failure = (EXIT_REFUSED, f"rank(s) {odd} read another sweep definition from '{sweep_path}' than "
-                                 f"rank 0 (the file changed while the sweep started, or the nodes see "
-                                 f"different files); start it again")
+        failure = (
+            EXIT_REFUSED,
+            f"rank(s) {odd} read another sweep definition from '{sweep_path}' than "
+            f"rank 0 (the file changed while the sweep started, or the nodes see "
+            f"different files); start it again",
+        )
     if failure:
         return give_up(failure)
 
     # warm-up: compile once on rank 0, then the others load the cached kernels
     started = time.time()
-    _say(show, "sweep: compiling the kernels on rank 0 (about a minute the first time; later runs load "
-               "them from the cache) ...")
+    _say(
+        show,
+        "sweep: compiling the kernels on rank 0 (about a minute the first time; later runs load "
+        "them from the cache) ...",
+    )
     _, failure = _attempt("warmup", rank, lambda: _warm_up(sweep) if rank == 0 else None)
     failure, _ = _agree(comm, failure)
     if failure:
@@ -554,8 +635,21 @@ def _start(comm, sweep_path, out, force, retry_failed, threads, progress, grace,
         return _worker(comm, sweep, rank)
     order, attempts, already = planned
     try:
-        return _lead(comm, sweep, opened[0], lock, order, attempts, already, size, progress, grace, hosts,
-                     early_stop, progress_every)
+        return _lead(
+            comm,
+            sweep,
+            opened[0],
+            lock,
+            order,
+            attempts,
+            already,
+            size,
+            progress,
+            grace,
+            hosts,
+            early_stop,
+            progress_every,
+        )
     except Exception as exc:  # noqa: BLE001 - a last net: the workers must not wait for rank 0
         opened[0].close()
         lock.release()
@@ -714,23 +808,47 @@ def _serve_loop(comm, coord: _Coordinator, workers: int) -> None:
                 coord.lost.append(source)
                 with coord.lock:
                     coord.running.pop(source, None)
-                coord.progress.note(f"sweep: rank {source} silent for {HEARTBEAT_LOST:g} s, declared lost; "
-                                    f"its point {lost} is left for a resume")
+                coord.progress.note(
+                    f"sweep: rank {source} silent for {HEARTBEAT_LOST:g} s, declared lost; "
+                    f"its point {lost} is left for a resume"
+                )
                 active -= 1
 
 
 # ---------------------------------------------------------------- rank 0
 
 
-def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, size, show, grace,
-          hosts, early_stop=(), progress_every: float = PROGRESS_EVERY) -> int:
+def _lead(
+    comm,
+    sweep,
+    store: Store,
+    lock: LockFile,
+    order,
+    attempts,
+    already,
+    size,
+    show,
+    grace,
+    hosts,
+    early_stop=(),
+    progress_every: float = PROGRESS_EVERY,
+) -> int:
     progress = Progress(len(sweep.points), already, show, every=progress_every)
     coord = _Coordinator(sweep, store, order, attempts, progress, grace)
     try:
-        store.begin_run({"mpi_size": size, "hosts": sorted(set(hosts)), "ranks_per_host": _count(hosts),
-                         "job_id": os.environ.get("SLURM_JOB_ID", ""),
-                         "command": " ".join(sys.argv), "code_version": code_version(),
-                         **library_versions(), "planned": len(order), "already_done": already})
+        store.begin_run(
+            {
+                "mpi_size": size,
+                "hosts": sorted(set(hosts)),
+                "ranks_per_host": _count(hosts),
+                "job_id": os.environ.get("SLURM_JOB_ID", ""),
+                "command": " ".join(sys.argv),
+                "code_version": code_version(),
+                **library_versions(),
+                "planned": len(order),
+                "already_done": already,
+            }
+        )
     except Exception as exc:  # noqa: BLE001 - nothing handed out yet: stop every rank now
         coord.fail(f"sweep stopped at stage 'write' on rank 0: {describe(exc)}")
 
@@ -767,8 +885,10 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
             coord.finish(index, row, positions, 0, host)
     except Exception as exc:  # noqa: BLE001 - stop handing out; the others finish in-flight points
         # the point in hand did not kill anything: it is no suspect on resume
-        coord.fail(f"sweep stopped at stage '{stage}' on rank 0: {describe(exc)}",
-                   abandoned=index if isinstance(index, int) and index >= 0 else None)
+        coord.fail(
+            f"sweep stopped at stage '{stage}' on rank 0: {describe(exc)}",
+            abandoned=index if isinstance(index, int) and index >= 0 else None,
+        )
     if server is not None:
         while server.is_alive():
             server.join(timeout=0.5)
@@ -780,14 +900,27 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
         inject_fault("finish", 0)
         progress.close()
         checkpointed = coord.stopping.is_set() and (remaining > 0 or coord.lost) and coord.fatal is None
-        outcome = ("failed" if coord.fatal else "checkpointed" if checkpointed
-                   else ("completed" if not coord.lost else "ranks lost"))
+        outcome = (
+            "failed"
+            if coord.fatal
+            else "checkpointed"
+            if checkpointed
+            else ("completed" if not coord.lost else "ranks lost")
+        )
         with coord.lock:
             latest = store.latest_status()
             not_done = sum(latest.get(p.id) != "done" for p in sweep.points)
-            store.end_run(outcome, {"finished": coord.finished, "failed": coord.failed, "left": remaining,
-                                    "lost_ranks": coord.lost, "not_done_in_file": not_done,
-                                    **({"error": coord.fatal} if coord.fatal else {})})
+            store.end_run(
+                outcome,
+                {
+                    "finished": coord.finished,
+                    "failed": coord.failed,
+                    "left": remaining,
+                    "lost_ranks": coord.lost,
+                    "not_done_in_file": not_done,
+                    **({"error": coord.fatal} if coord.fatal else {}),
+                },
+            )
             store.close()
             coord.store = None
     except Exception as exc:  # noqa: BLE001
@@ -796,18 +929,23 @@ def _lead(comm, sweep, store: Store, lock: LockFile, order, attempts, already, s
             coord.store = None
         lock.release()
         message = f"sweep stopped at stage 'finish' on rank 0: {describe(exc)}"
-        sys.stderr.write(f"error: {message}; results so far in {store.path} (run the same command to "
-                         f"resume)\n")
+        sys.stderr.write(
+            f"error: {message}; results so far in {store.path} (run the same command to resume)\n"
+        )
         sys.stderr.flush()
         return _end(comm, coord, EXIT_FAILED_POINTS)
     lock.release()
     if coord.fatal:
-        sys.stderr.write(f"error: {coord.fatal}; {coord.finished} point(s) of this run are in {store.path} "
-                         f"({remaining} left; run the same command to resume)\n")
+        sys.stderr.write(
+            f"error: {coord.fatal}; {coord.finished} point(s) of this run are in {store.path} "
+            f"({remaining} left; run the same command to resume)\n"
+        )
         sys.stderr.flush()
         return _end(comm, coord, EXIT_FAILED_POINTS)
-    sys.stderr.write(f"sweep: {outcome}: {coord.finished} points this run ({coord.failed} not done), "
-                     f"{remaining} left; results in {store.path}\n")
+    sys.stderr.write(
+        f"sweep: {outcome}: {coord.finished} points this run ({coord.failed} not done), "
+        f"{remaining} left; results in {store.path}\n"
+    )
     if checkpointed:
         return _end(comm, coord, EXIT_CHECKPOINT)
     return _end(comm, coord, EXIT_FAILED_POINTS if not_done else EXIT_OK)
@@ -843,17 +981,24 @@ def _grace_watch(coord: _Coordinator, store: Store, lock: LockFile) -> None:
         try:
             for index in coord.running.values():
                 store.record_abandoned(coord.sweep.points[index])
-            store.end_run("failed" if coord.fatal else "checkpointed",
-                          {"finished": coord.finished, "abandoned": sorted(coord.running.values()),
-                           **({"error": coord.fatal} if coord.fatal else {})})
+            store.end_run(
+                "failed" if coord.fatal else "checkpointed",
+                {
+                    "finished": coord.finished,
+                    "abandoned": sorted(coord.running.values()),
+                    **({"error": coord.fatal} if coord.fatal else {}),
+                },
+            )
         except Exception:  # noqa: BLE001 - the store may be what failed; leave anyway
             pass
         store.close()
         coord.store = None
     lock.release()
     if coord.fatal:
-        sys.stderr.write(f"error: {coord.fatal}; grace period over, in-flight points abandoned; results so "
-                         f"far in {store.path}\n")
+        sys.stderr.write(
+            f"error: {coord.fatal}; grace period over, in-flight points abandoned; results so "
+            f"far in {store.path}\n"
+        )
     else:
         sys.stderr.write("sweep: checkpointed (grace period over, in-flight points abandoned)\n")
     sys.stderr.flush()
