@@ -38,8 +38,19 @@ DISPATCH_LATENCY = 0.003  # s: the coordinator polls every 2 ms, plus the messag
 
 def _launch(sweep_file: Path, out: Path, ranks: int) -> float:
     mpiexec = shutil.which("mpiexec", path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [mpiexec, "-n", str(ranks), sys.executable, "-m", "sweep", "run", str(sweep_file), "--out",
-           str(out), "--quiet"]
+    cmd = [
+        mpiexec,
+        "-n",
+        str(ranks),
+        sys.executable,
+        "-m",
+        "sweep",
+        "run",
+        str(sweep_file),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     start = time.perf_counter()
     subprocess.run(["timeout", "-k", "5", "3600", *cmd], check=True, env=env, capture_output=True)
@@ -121,8 +132,15 @@ def write_costs(sweep_file: Path, tmp: Path, rows: int = 200) -> dict:
     return out
 
 
-def replay(costs: np.ndarray, estimates: np.ndarray, ranks: int, per_rank: int, write_cost: float,
-           dynamic: bool, seed: int = 0) -> dict:
+def replay(
+    costs: np.ndarray,
+    estimates: np.ndarray,
+    ranks: int,
+    per_rank: int,
+    write_cost: float,
+    dynamic: bool,
+    seed: int = 0,
+) -> dict:
     """Simulated makespan of ``ranks * per_rank`` points drawn from the measured costs."""
     rng = np.random.default_rng(seed)
     pick = rng.integers(0, len(costs), ranks * per_rank)
@@ -184,23 +202,33 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"quick sweep, {tp['points']} points ({tp['points_per_rank_on_2']:g} per rank on 2 ranks), "
-          f"point cost {costs.min():.2f}-{costs.max():.2f} s (median {np.median(costs):.2f} s):")
+    print(
+        f"quick sweep, {tp['points']} points ({tp['points_per_rank_on_2']:g} per rank on 2 ranks), "
+        f"point cost {costs.min():.2f}-{costs.max():.2f} s (median {np.median(costs):.2f} s):"
+    )
     for label in ("one_rank", "two_ranks"):
         r = tp[label]
-        print(f"  {label.replace('_', ' '):9s}: work {r['work_s']:6.2f} s "
-              f"({r['points_per_minute']:.0f} points/min), whole command {r['command_s']:.2f} s")
-    print(f"  parallel efficiency on 2 ranks: work phase {100 * tp['efficiency_2_ranks_work']:.1f} %, "
-          f"whole command {100 * tp['efficiency_2_ranks_command']:.1f} %")
+        print(
+            f"  {label.replace('_', ' '):9s}: work {r['work_s']:6.2f} s "
+            f"({r['points_per_minute']:.0f} points/min), whole command {r['command_s']:.2f} s"
+        )
+    print(
+        f"  parallel efficiency on 2 ranks: work phase {100 * tp['efficiency_2_ranks_work']:.1f} %, "
+        f"whole command {100 * tp['efficiency_2_ranks_command']:.1f} %"
+    )
     w = tp["write"]
-    print(f"writing rank, per finished point: {1e3 * w['per_row_flush']:.2f} ms flushed per row, "
-          f"{1e3 * w['batched_1s']:.3f} ms batched")
+    print(
+        f"writing rank, per finished point: {1e3 * w['per_row_flush']:.2f} ms flushed per row, "
+        f"{1e3 * w['batched_1s']:.3f} ms batched"
+    )
     print("replay, 10 points per rank, efficiency (%):")
     print("   ranks   dynamic/row-flush   dynamic/batched   static/row-flush   static/batched")
     for r in table:
-        print(f"  {r['ranks']:6d}   {100 * r['dynamic_per_row_flush']:17.1f}   "
-              f"{100 * r['dynamic_batched_1s']:15.1f}   {100 * r['static_per_row_flush']:16.1f}   "
-              f"{100 * r['static_batched_1s']:14.1f}")
+        print(
+            f"  {r['ranks']:6d}   {100 * r['dynamic_per_row_flush']:17.1f}   "
+            f"{100 * r['dynamic_batched_1s']:15.1f}   {100 * r['static_per_row_flush']:16.1f}   "
+            f"{100 * r['static_batched_1s']:14.1f}"
+        )
     return 0
 
 

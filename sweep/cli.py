@@ -23,66 +23,118 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run or resume a sweep (mpiexec -n N python -m sweep run SWEEP --out F)")
     r.add_argument("sweep", help="the sweep file (TOML)")
     r.add_argument("--out", required=True, help="the results file (HDF5); an existing one is resumed")
-    r.add_argument("--force", action="store_true",
-                   help="resume even if the file was written for another definition or solver version")
+    r.add_argument(
+        "--force",
+        action="store_true",
+        help="resume even if the file was written for another definition or solver version",
+    )
     r.add_argument("--retry-failed", action="store_true", help="run failed and timed-out points again")
     r.add_argument("--threads", type=int, default=1, help="numba threads per rank (default 1)")
-    r.add_argument("--grace", type=float, default=60.0,
-                   help="seconds in-flight points may take after SIGTERM/SIGUSR1 (default 60)")
-    r.add_argument("--flush-interval", type=float, default=None, metavar="SECONDS",
-                   help="write and flush results at most this often (default: every row up to 64 "
-                        "ranks, every second above)")
+    r.add_argument(
+        "--grace",
+        type=float,
+        default=60.0,
+        help="seconds in-flight points may take after SIGTERM/SIGUSR1 (default 60)",
+    )
+    r.add_argument(
+        "--flush-interval",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="write and flush results at most this often (default: every row up to 64 "
+        "ranks, every second above)",
+    )
     r.add_argument("--quiet", action="store_true", help="no progress lines")
-    r.add_argument("--progress-every", type=float, default=5.0, metavar="SECONDS",
-                   help="off a terminal (mpiexec, srun, a log): a progress line at most this often while "
-                        "points finish (default 5; every 30 s or this while none does)")
-    t = sub.add_parser("table", help="print the results table (one row per grid point, mean ± SE)",
-                       description="The results of a sweep. Default: one row per grid point with the swept "
-                                   "parameters and a few figures of merit as mean ± standard error over the "
-                                   "replicas, with units, fitted to 100 columns.")
+    r.add_argument(
+        "--progress-every",
+        type=float,
+        default=5.0,
+        metavar="SECONDS",
+        help="off a terminal (mpiexec, srun, a log): a progress line at most this often while "
+        "points finish (default 5; every 30 s or this while none does)",
+    )
+    t = sub.add_parser(
+        "table",
+        help="print the results table (one row per grid point, mean ± SE)",
+        description="The results of a sweep. Default: one row per grid point with the swept "
+        "parameters and a few figures of merit as mean ± standard error over the "
+        "replicas, with units, fitted to 100 columns.",
+    )
     t.add_argument("results", help="the results file (HDF5) of `sweep run`; readable while the sweep runs")
-    t.add_argument("--columns", default=None, metavar="NAMES",
-                   help="comma-separated figure columns instead of the default ones: dep_fraction, "
-                        "thickness, dep_thickness, removed_fraction, any fom_* or dep_* figure "
-                        "(e.g. fom_mean_x, dep_std_d) or any numeric column of --all")
-    t.add_argument("--replicas", action="store_true",
-                   help="one row per replica (point) instead of per grid point")
+    t.add_argument(
+        "--columns",
+        default=None,
+        metavar="NAMES",
+        help="comma-separated figure columns instead of the default ones: dep_fraction, "
+        "thickness, dep_thickness, removed_fraction, any fom_* or dep_* figure "
+        "(e.g. fom_mean_x, dep_std_d) or any numeric column of --all",
+    )
+    t.add_argument(
+        "--replicas", action="store_true", help="one row per replica (point) instead of per grid point"
+    )
     t.add_argument("--all", action="store_true", help="every stored column, one row per replica (wide)")
-    t.add_argument("--csv", action="store_true",
-                   help="CSV on stdout, of the same view (per grid point: <figure>_mean and <figure>_se)")
+    t.add_argument(
+        "--csv",
+        action="store_true",
+        help="CSV on stdout, of the same view (per grid point: <figure>_mean and <figure>_se)",
+    )
     pl = sub.add_parser("plot", help="charts of the figures of merit and deposit pictures (PNG)")
     pl.add_argument("results", help="the results file (HDF5) of `sweep run`; readable while the sweep runs")
     pl.add_argument("--out", required=True, help="folder for the PNG files")
-    pl.add_argument("--points", nargs="*", default=None,
-                    help="point ids (or indices) whose deposits to draw (default: a few)")
-    ex = sub.add_parser("export", help="particles for ParaView (VTKHDF, or a .pvd/.vtp time series)",
-                        description="Write the final state of a sweep point, or the snapshots and final "
-                                    "state of a solver run file, for ParaView: FILE.vtkhdf (VTKHDF, one "
-                                    "file, ParaView 5.12+), FILE.pvd (a .vtp per time step in FILE_vtp/) or "
-                                    "FILE.vtp (the final state).")
+    pl.add_argument(
+        "--points",
+        nargs="*",
+        default=None,
+        help="point ids (or indices) whose deposits to draw (default: a few)",
+    )
+    ex = sub.add_parser(
+        "export",
+        help="particles for ParaView (VTKHDF, or a .pvd/.vtp time series)",
+        description="Write the final state of a sweep point, or the snapshots and final "
+        "state of a solver run file, for ParaView: FILE.vtkhdf (VTKHDF, one "
+        "file, ParaView 5.12+), FILE.pvd (a .vtp per time step in FILE_vtp/) or "
+        "FILE.vtp (the final state).",
+    )
     ex.add_argument("results", help="a sweep results file (HDF5) or a `solver run --out` file")
-    ex.add_argument("point", nargs="?", default=None,
-                    help="the point id or index (`sweep table --replicas`); only for a sweep file")
+    ex.add_argument(
+        "point",
+        nargs="?",
+        default=None,
+        help="the point id or index (`sweep table --replicas`); only for a sweep file",
+    )
     ex.add_argument("--out", required=True, help="the output file: .vtkhdf, .pvd or .vtp")
-    ex.add_argument("--rerun", action="store_true",
-                    help="compute the sweep point again for velocities, particle ids and snapshots (the "
-                         "results file keeps final positions only)")
-    ex.add_argument("--snapshot-every", type=int, default=0, metavar="STEPS",
-                    help="with --rerun: a snapshot every STEPS accepted steps (default: the final state)")
+    ex.add_argument(
+        "--rerun",
+        action="store_true",
+        help="compute the sweep point again for velocities, particle ids and snapshots (the "
+        "results file keeps final positions only)",
+    )
+    ex.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="with --rerun: a snapshot every STEPS accepted steps (default: the final state)",
+    )
     su = sub.add_parser("submit", help="render a Slurm batch script for a sweep and sbatch it")
     su.add_argument("sweep", help="the sweep file (TOML)")
     su.add_argument("--out", required=True, help="the results file (HDF5)")
     su.add_argument("--nodes", type=int, default=1, help="Slurm nodes (default 1)")
-    su.add_argument("--ntasks-per-node", type=int, default=2,
-                    help="MPI ranks per node, one per core (default 2)")
+    su.add_argument(
+        "--ntasks-per-node", type=int, default=2, help="MPI ranks per node, one per core (default 2)"
+    )
     su.add_argument("--time", default="01:00:00", help="time limit HH:MM:SS (or D-HH:MM:SS)")
     su.add_argument("--partition", default=None, help="Slurm partition (default: the cluster's default)")
     su.add_argument("--account", default=None, help="Slurm account to charge (default: the user's default)")
     su.add_argument("--job-name", default=None, help="Slurm job name (default: sweep-<the sweep's name>)")
-    su.add_argument("--requeue", action="store_true",
-                    help="checkpoint before the time limit and requeue until the sweep is complete")
-    su.add_argument("--python", default=None,
-                    help="the interpreter the job runs (default: the one running this command)")
+    su.add_argument(
+        "--requeue",
+        action="store_true",
+        help="checkpoint before the time limit and requeue until the sweep is complete",
+    )
+    su.add_argument(
+        "--python", default=None, help="the interpreter the job runs (default: the one running this command)"
+    )
     su.add_argument("--dry-run", action="store_true", help="print the script, do not submit")
     return p
 
@@ -114,9 +166,17 @@ def main(argv: list[str] | None = None) -> int:
             _seconds("--progress-every", args.progress_every, 0.0, low_open=True)
             from .mpi import run_sweep
 
-            return run_sweep(args.sweep, args.out, force=args.force, retry_failed=args.retry_failed,
-                             threads=args.threads, progress=not args.quiet, grace=args.grace,
-                             flush_interval=args.flush_interval, progress_every=args.progress_every)
+            return run_sweep(
+                args.sweep,
+                args.out,
+                force=args.force,
+                retry_failed=args.retry_failed,
+                threads=args.threads,
+                progress=not args.quiet,
+                grace=args.grace,
+                flush_interval=args.flush_interval,
+                progress_every=args.progress_every,
+            )
         if args.command == "table":
             return _table(args)
         if args.command == "plot":
@@ -130,8 +190,14 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.snapshot_every < 0 or (args.snapshot_every and not args.rerun):
                 raise SweepError(f"--snapshot-every {args.snapshot_every}: allowed: >= 0, with --rerun")
-            for path in export(args.results, args.out, args.point, rerun=args.rerun,
-                               snapshot_every=args.snapshot_every, log=lambda m: print(m, file=sys.stderr)):
+            for path in export(
+                args.results,
+                args.out,
+                args.point,
+                rerun=args.rerun,
+                snapshot_every=args.snapshot_every,
+                log=lambda m: print(m, file=sys.stderr),
+            ):
                 print(path)
             return 0
         if args.command == "submit":

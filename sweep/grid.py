@@ -56,8 +56,17 @@ MAX_POINTS = 100_000
 MAX_SEED = 2**63 - 1
 
 
-SWEEP_KEYS = ("name", "base", "replicas", "seeds", "E_direction", "B_direction", "point_wall_time",
-              "point_max_steps", "description")
+SWEEP_KEYS = (
+    "name",
+    "base",
+    "replicas",
+    "seeds",
+    "E_direction",
+    "B_direction",
+    "point_wall_time",
+    "point_max_steps",
+    "description",
+)
 TOP_TABLES = ("sweep", "overrides", "grid", "points")
 
 
@@ -76,8 +85,8 @@ class Point:
     index: int
     seed: int
     replica: int
-    params: dict          # the axis values as given, resolved (E/B vectors, restitution law)
-    overrides: dict       # dotted scene keys -> values, applied on top of the base
+    params: dict  # the axis values as given, resolved (E/B vectors, restitution law)
+    overrides: dict  # dotted scene keys -> values, applied on top of the base
 
     def scene(self, base: dict) -> Scene:
         return scene_from_dict(apply_overrides(base, self.overrides))
@@ -97,8 +106,11 @@ class Sweep:
     def cost_estimate(self, point: Point) -> float:
         """A relative cost: particles x duration, more for stronger fields (the deposit stays)."""
         data = apply_overrides(self.base_dict, point.overrides)
-        count = data.get("particles", {}).get("count", 0) or len(data.get("particles", {}).get(
-            "positions", [])) or 1
+        count = (
+            data.get("particles", {}).get("count", 0)
+            or len(data.get("particles", {}).get("positions", []))
+            or 1
+        )
         duration = float(data.get("duration", 1.0))
         e = data.get("field", {}).get("E", [0, 0, 0]) if data.get("field") else [0, 0, 0]
         strength = math.log10(1.0 + math.sqrt(sum(float(v) ** 2 for v in e)))
@@ -121,8 +133,11 @@ def check_base_scene(sweep: Sweep) -> None:
 
 
 def _vector(key: str, value: Any) -> list[float]:
-    if isinstance(value, (list, tuple)) and len(value) == 3 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+    if (
+        isinstance(value, (list, tuple))
+        and len(value) == 3
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
         try:
             out = [float(v) for v in value]
         except OverflowError:
@@ -165,9 +180,12 @@ def _restitution(key: str, value: Any) -> dict:
         unknown = set(value) - {"e0", "e_min", "v_star"}
         if unknown or "e0" not in value:
             raise _fail(key, value, "a table {e0 = .., e_min = .., v_star = ..} (e0 required)")
-        out = {"law": "velocity", "e0": _real(f"{key}.e0", value["e0"]),
-               "e_min": _real(f"{key}.e_min", value.get("e_min", 0.0)),
-               "v_star": _real(f"{key}.v_star", value.get("v_star", 10.0), allow_inf=True)}
+        out = {
+            "law": "velocity",
+            "e0": _real(f"{key}.e0", value["e0"]),
+            "e_min": _real(f"{key}.e_min", value.get("e_min", 0.0)),
+            "v_star": _real(f"{key}.v_star", value.get("v_star", 10.0), allow_inf=True),
+        }
         for name in ("e0", "e_min"):
             if not 0.0 <= out[name] <= 1.0:
                 raise _fail(f"{key}.{name}", out[name], "allowed: [0, 1]")
@@ -187,8 +205,12 @@ def _resolve(axis: str, value: Any, directions: dict, where: str = "grid") -> tu
         return vec, {"field.B": vec}
     if axis == "restitution":
         law = _restitution(f"{where}.restitution", value)
-        return law, {"contact.law": law["law"], "contact.restitution": law["e0"],
-                     "contact.restitution_min": law["e_min"], "contact.v_star": law["v_star"]}
+        return law, {
+            "contact.law": law["law"],
+            "contact.restitution": law["e0"],
+            "contact.restitution_min": law["e_min"],
+            "contact.v_star": law["v_star"],
+        }
     if axis in ("seed", "replicas"):
         raise _fail(f"{where}.{axis}", value, "seeds come from sweep.replicas or sweep.seeds")
     return value, {axis: value}
@@ -214,12 +236,14 @@ def _check_conflicts(sources: list[tuple[str, str]]) -> None:
     """Refuse two sources (axes, overrides, sweep settings) that set the same scene key:
     the rows would record one value and the run use the other."""
     for k, (name_a, key_a) in enumerate(sources):
-        for name_b, key_b in sources[k + 1:]:
+        for name_b, key_b in sources[k + 1 :]:
             if name_a != name_b and _overlap(key_a, key_b):
                 shared = key_a if len(key_a) >= len(key_b) else key_b
-                raise SweepError(f"sweep keys '{name_a}' and '{name_b}' both set the scene key '{shared}', "
-                                 f"so the rows would record a value the run does not use; allowed: each "
-                                 f"scene key set by one axis, override or sweep setting")
+                raise SweepError(
+                    f"sweep keys '{name_a}' and '{name_b}' both set the scene key '{shared}', "
+                    f"so the rows would record a value the run does not use; allowed: each "
+                    f"scene key set by one axis, override or sweep setting"
+                )
 
 
 def _read_base(base: str, base_path: str) -> dict:
@@ -229,19 +253,26 @@ def _read_base(base: str, base_path: str) -> dict:
     except SceneError as exc:
         raise SweepError(f"sweep key 'sweep.base' = {base!r}: {exc}") from None
     except IsADirectoryError:
-        raise _fail("sweep.base", base, f"'{base_path}' is a directory; allowed: a preset name or a "
-                                        f"scene file (TOML)") from None
+        raise _fail(
+            "sweep.base", base, f"'{base_path}' is a directory; allowed: a preset name or a scene file (TOML)"
+        ) from None
     except UnicodeDecodeError as exc:
-        raise _fail("sweep.base", base, f"scene file '{base_path}' is not UTF-8 text (invalid byte at "
-                                        f"offset {exc.start}); allowed: a TOML scene file") from None
+        raise _fail(
+            "sweep.base",
+            base,
+            f"scene file '{base_path}' is not UTF-8 text (invalid byte at "
+            f"offset {exc.start}); allowed: a TOML scene file",
+        ) from None
     except OSError as exc:
         raise _fail("sweep.base", base, f"cannot read '{base_path}' ({exc.strerror or exc})") from None
 
 
 def _count_check(what: str, count: int) -> None:
     if count > MAX_POINTS:
-        raise SweepError(f"sweep file: {what}: {count} points; allowed: at most {MAX_POINTS} points "
-                         f"per sweep (split it into several sweeps)")
+        raise SweepError(
+            f"sweep file: {what}: {count} points; allowed: at most {MAX_POINTS} points "
+            f"per sweep (split it into several sweeps)"
+        )
 
 
 def _memory_check(key: str, count: int) -> None:
@@ -287,8 +318,10 @@ def load_sweep(path: str | Path) -> Sweep:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise SweepError(f"sweep file '{path}': not UTF-8 text (invalid byte 0x{raw[exc.start]:02x} at "
-                         f"offset {exc.start}); expected a sweep file (TOML)") from None
+        raise SweepError(
+            f"sweep file '{path}': not UTF-8 text (invalid byte 0x{raw[exc.start]:02x} at "
+            f"offset {exc.start}); expected a sweep file (TOML)"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -307,7 +340,7 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
             raise _fail(key, data[key], "unknown table; allowed: " + ", ".join(TOP_TABLES))
     head = data.get("sweep")
     if not isinstance(head, dict):
-        raise SweepError("sweep file: missing the [sweep] table (with at least base = \"<preset or file>\")")
+        raise SweepError('sweep file: missing the [sweep] table (with at least base = "<preset or file>")')
     for key in head:
         if key not in SWEEP_KEYS:
             raise _fail(f"sweep.{key}", head[key], "unknown key; allowed: " + ", ".join(SWEEP_KEYS))
@@ -329,8 +362,10 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
         base_scene = scene_from_dict(base_dict)
     except SceneError as exc:
         raise SweepError(f"base scene: {exc}") from None
-    _memory_check("overrides.particles.count" if "particles.count" in overrides else "particles.count",
-                  particle_count(base_scene))
+    _memory_check(
+        "overrides.particles.count" if "particles.count" in overrides else "particles.count",
+        particle_count(base_scene),
+    )
 
     directions = {}
     for name, default in (("E", [1.0, 0.0, 0.0]), ("B", [0.0, 1.0, 0.0])):
@@ -342,8 +377,11 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
         raise _fail("sweep.seeds", head["seeds"], "give either seeds or replicas, not both")
     if "seeds" in head:
         seeds = head["seeds"]
-        if (not isinstance(seeds, list) or not seeds
-                or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)):
+        if (
+            not isinstance(seeds, list)
+            or not seeds
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+        ):
             raise _fail("sweep.seeds", seeds, "a non-empty list of integers >= 0")
         for s in seeds:
             if s > MAX_SEED:
@@ -357,13 +395,18 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
             raise _fail("sweep.replicas", replicas, "an integer >= 1")
         _count_check(f"sweep.replicas = {replicas}", replicas)
         if base_scene.seed + replicas - 1 > MAX_SEED:
-            raise _fail("seed", base_scene.seed, f"the base seed + replicas - 1 must be at most 2^63 - 1 = "
-                                                 f"{MAX_SEED}")
+            raise _fail(
+                "seed", base_scene.seed, f"the base seed + replicas - 1 must be at most 2^63 - 1 = {MAX_SEED}"
+            )
         seeds = [base_scene.seed + k for k in range(replicas)]
     wall = head.get("point_wall_time", 0)
     steps = head.get("point_max_steps", 0)
-    if (isinstance(wall, bool) or not isinstance(wall, (int, float)) or not wall >= 0
-            or not math.isfinite(wall)):
+    if (
+        isinstance(wall, bool)
+        or not isinstance(wall, (int, float))
+        or not wall >= 0
+        or not math.isfinite(wall)
+    ):
         raise _fail("sweep.point_wall_time", wall, "finite seconds >= 0 (0: no limit)")
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise _fail("sweep.point_max_steps", steps, "an integer >= 0 (0: no limit)")
@@ -411,8 +454,10 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
             if "unknown" not in str(exc):
                 continue  # a bad value is reported with the whole point below
             where = "grid" if "grid" in data else "points"
-            raise SweepError(f"sweep key '{where}.{axis}': unknown axis; an axis is E, B, "
-                             f"restitution or a scene key by its dotted path ({exc})") from None
+            raise SweepError(
+                f"sweep key '{where}.{axis}': unknown axis; an axis is E, B, "
+                f"restitution or a scene key by its dotted path ({exc})"
+            ) from None
 
     resolved: list[Point] = []
     seen: dict[str, int] = {}
@@ -438,13 +483,25 @@ def parse_sweep(data: dict, text: str = "", base_dir: Path | None = None) -> Swe
             if pid in seen:
                 raise SweepError(f"sweep file: point {params} (seed {seed}) appears twice")
             seen[pid] = len(resolved)
-            resolved.append(Point(id=pid, index=len(resolved), seed=seed, replica=replica,
-                                  params=params, overrides=over))
+            resolved.append(
+                Point(id=pid, index=len(resolved), seed=seed, replica=replica, params=params, overrides=over)
+            )
     if largest[1]:
         _memory_check(f"{where}.particles.count", largest[0])
-    definition = {"base": base_scene.to_dict(), "points": [p.id for p in resolved],
-                  "wall": wall, "steps": steps}
+    definition = {
+        "base": base_scene.to_dict(),
+        "points": [p.id for p in resolved],
+        "wall": wall,
+        "steps": steps,
+    }
     fingerprint = hashlib.sha256(json.dumps(_canonical(definition), sort_keys=True).encode()).hexdigest()
-    return Sweep(name=str(head.get("name", "sweep")), text=text, base_dict=base_dict,
-                 points=tuple(resolved), axes=axes, point_wall_time=float(wall),
-                 point_max_steps=int(steps), fingerprint=fingerprint)
+    return Sweep(
+        name=str(head.get("name", "sweep")),
+        text=text,
+        base_dict=base_dict,
+        points=tuple(resolved),
+        axes=axes,
+        point_wall_time=float(wall),
+        point_max_steps=int(steps),
+        fingerprint=fingerprint,
+    )

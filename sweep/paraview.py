@@ -67,16 +67,18 @@ def _sweep_row(path: str | Path, point: str):
     frame = load(path)
     rows = frame[(frame["point_id"] == point) | (frame["index"].astype(str) == str(point))]
     if rows.empty:
-        raise SweepError(f"point '{point}' is not in {path} (give a point id or index of `sweep table "
-                         f"--replicas`)")
+        raise SweepError(
+            f"point '{point}' is not in {path} (give a point id or index of `sweep table --replicas`)"
+        )
     row = rows.iloc[-1]
     if row["status"] != "done":
         raise SweepError(f"point '{point}' is not done (status {row['status']})")
     return row
 
 
-def frames_from_sweep_point(path: str | Path, point: str, rerun: bool = False, snapshot_every: int = 0,
-                            log=print) -> list[Frame]:
+def frames_from_sweep_point(
+    path: str | Path, point: str, rerun: bool = False, snapshot_every: int = 0, log=print
+) -> list[Frame]:
     """The final state of a done sweep point (by id or index).
 
     The results file keeps the final positions only: radius and charge come from the
@@ -90,8 +92,10 @@ def frames_from_sweep_point(path: str | Path, point: str, rerun: bool = False, s
     row = _sweep_row(path, point)
     sw = definition(path)
     if sw is None:
-        raise SweepError(f"{path}: the sweep's base scene cannot be resolved here (a scene file that is not "
-                         f"next to the results file); radius, charge and the wall are unknown")
+        raise SweepError(
+            f"{path}: the sweep's base scene cannot be resolved here (a scene file that is not "
+            f"next to the results file); radius, charge and the wall are unknown"
+        )
     index = int(row["index"])
     planned = [p for p in sw.points if p.index == index]
     if not planned or planned[0].seed != int(row["seed"]):
@@ -99,21 +103,26 @@ def frames_from_sweep_point(path: str | Path, point: str, rerun: bool = False, s
     scene = planned[0].scene(sw.base_dict)
     with h5py.File(path, "r", locking=False) as f:
         start, count = int(row["positions_offset"]), int(row["positions_count"])
-        stored = f["positions"][start:start + count]
+        stored = f["positions"][start : start + count]
     if rerun:
         import solver
 
         if snapshot_every:
             scene = scene.replace(**{"output.snapshot_every": int(snapshot_every)})
-        log(f"computing point {index} again ({scene.particles.count or len(scene.particles.positions)} "
-            f"particles, {scene.duration:g} s) ...")
+        log(
+            f"computing point {index} again ({scene.particles.count or len(scene.particles.positions)} "
+            f"particles, {scene.duration:g} s) ..."
+        )
         result = solver.run(scene)
         frames = frames_from_result(result)
         final = frames[-1].positions
         diff = float(np.abs(final - stored).max()) if final.shape == stored.shape else math.inf
         if diff > 1e-9:
-            print(f"warning: the recomputed point differs from the stored one (largest difference "
-                  f"{diff:.3g} m; the results file was written by {row['version']})", file=sys.stderr)
+            print(
+                f"warning: the recomputed point differs from the stored one (largest difference "
+                f"{diff:.3g} m; the results file was written by {row['version']})",
+                file=sys.stderr,
+            )
         return frames
     radius_all, charge_all = per_particle(scene)
     if count == radius_all.size:
@@ -121,16 +130,24 @@ def frames_from_sweep_point(path: str | Path, point: str, rerun: bool = False, s
     elif np.all(radius_all == radius_all[0]) and np.all(charge_all == charge_all[0]):
         radius, charge, ids = np.full(count, radius_all[0]), np.full(count, charge_all[0]), None
     else:
-        raise SweepError(f"point {index}: particles of different sizes were removed, so the stored positions "
-                         f"cannot be matched to their radii; use --rerun")
+        raise SweepError(
+            f"point {index}: particles of different sizes were removed, so the stored positions "
+            f"cannot be matched to their radii; use --rerun"
+        )
     fr = _frame(scene, float(row["t_end"]), stored, None, None, radius=radius, charge=charge)
     if ids is not None:
         fr.arrays["id"] = ids
     return [fr]
 
 
-def export(source: str | Path, out: str | Path, point: str | None = None, rerun: bool = False,
-           snapshot_every: int = 0, log=print) -> list[Path]:
+def export(
+    source: str | Path,
+    out: str | Path,
+    point: str | None = None,
+    rerun: bool = False,
+    snapshot_every: int = 0,
+    log=print,
+) -> list[Path]:
     """``python -m sweep export``: a run file or a point of a sweep results file to ParaView."""
     source = Path(source)
     try:
@@ -144,8 +161,9 @@ def export(source: str | Path, out: str | Path, point: str | None = None, rerun:
         frames = frames_from_run_file(source)
     elif kind == "sweep-1":
         if point is None:
-            raise SweepError(f"'{source}' is a sweep: name the point (an id or index of `sweep table "
-                             f"--replicas`)")
+            raise SweepError(
+                f"'{source}' is a sweep: name the point (an id or index of `sweep table --replicas`)"
+            )
         frames = frames_from_sweep_point(source, point, rerun, snapshot_every, log=log)
     else:
         raise SweepError(f"'{source}' is neither a sweep results file nor a solver run file")

@@ -26,8 +26,12 @@ from .table import number, with_derived
 
 #: (column of the remaining particles, column of the deposited ones or None, label, unit)
 FIGURES = (
-    ("fom_deposition_fraction", "dep_deposition_fraction", "deposition fraction: within d_tar",
-     "fraction of N"),
+    (
+        "fom_deposition_fraction",
+        "dep_deposition_fraction",
+        "deposition fraction: within d_tar",
+        "fraction of N",
+    ),
     ("dep_fraction", None, "on the wall at the end", "fraction of N"),
     ("thickness", "dep_thickness", "layer thickness: mean x from the wall", "m"),
     ("fom_std_x", "dep_std_x", "spread of the layer: std of x", "m"),
@@ -46,24 +50,30 @@ def _group_label(row, columns) -> str:
         if row["restitution_law"] == "constant":
             parts.append(f"e = {number(row['restitution_e0'])}")
         elif row["restitution_law"]:
-            parts.append(f"e0 = {number(row['restitution_e0'])}, e_min = {number(row['restitution_e_min'])}, "
-                         f"v* = {number(row['restitution_v_star'])} m/s")
+            parts.append(
+                f"e0 = {number(row['restitution_e0'])}, e_min = {number(row['restitution_e_min'])}, "
+                f"v* = {number(row['restitution_v_star'])} m/s"
+            )
     others = [c for c in columns if "." in c]
-    parts += [f"{c.rsplit('.', 1)[-1]} = {number(row[c]) if not isinstance(row[c], str) else row[c]}"
-              for c in others]
+    parts += [
+        f"{c.rsplit('.', 1)[-1]} = {number(row[c]) if not isinstance(row[c], str) else row[c]}"
+        for c in others
+    ]
     return ", ".join(parts) or "all points"
 
 
 def _scene_line(done) -> str:
     """'N = 300 particles, 0.25 s, d_tar = 2 m' from the done points (ranges where they vary)."""
+
     def span(values, unit):
         values = np.unique(np.asarray(values, float))
         text = number(values[0]) if values.size == 1 else f"{number(values.min())}-{number(values.max())}"
         return text + unit
 
     n = done["fom_count"] + done["fom_removed"]
-    return (f"N = {span(n, '')} particles, {span(done['t_end'], ' s')}, "
-            f"d_tar = {span(done['fom_d_tar'], ' m')}")
+    return (
+        f"N = {span(n, '')} particles, {span(done['t_end'], ' s')}, d_tar = {span(done['fom_d_tar'], ' m')}"
+    )
 
 
 def _segments(x: np.ndarray) -> list[slice]:
@@ -88,8 +98,19 @@ def _plot_series(ax, stats, colour, dashed: bool):
     x, y, err = x[ok], y[ok], np.nan_to_num(err[ok])
     if x.size == 0:
         return
-    ax.errorbar(x, y, yerr=err, fmt="s" if dashed else "o", ms=5 if dashed else 6, capsize=3, color=colour,
-                mfc="white" if dashed else colour, mew=1.3, ls="none", zorder=3)
+    ax.errorbar(
+        x,
+        y,
+        yerr=err,
+        fmt="s" if dashed else "o",
+        ms=5 if dashed else 6,
+        capsize=3,
+        color=colour,
+        mfc="white" if dashed else colour,
+        mew=1.3,
+        ls="none",
+        zorder=3,
+    )
     for run in _segments(x):
         if run.stop - run.start > 1:
             ax.plot(x[run], y[run], ls="--" if dashed else "-", color=colour, lw=1.2, zorder=2)
@@ -99,10 +120,12 @@ def _field_axis(ax, fields: np.ndarray):
     ax.set_xscale("symlog", linthresh=1.0, linscale=0.5)
     top = max(float(fields.max()), 1.0)
     ax.set_xlim(-0.3, top * 2.0)
-    decades = [0.0] + [10.0 ** k for k in range(0, int(math.floor(math.log10(top))) + 1)]
+    decades = [0.0] + [10.0**k for k in range(0, int(math.floor(math.log10(top))) + 1)]
     ax.set_xticks(decades)
-    ax.set_xticklabels(["0"] + [("1" if d == 1 else "10" if d == 10 else f"$10^{{{int(math.log10(d))}}}$")
-                                for d in decades[1:]])
+    ax.set_xticklabels(
+        ["0"]
+        + [("1" if d == 1 else "10" if d == 10 else f"$10^{{{int(math.log10(d))}}}$") for d in decades[1:]]
+    )
     ax.minorticks_off()
     ax.set_xlabel("|E| (N/C)")
 
@@ -132,8 +155,11 @@ def plot_results(path: str | Path, out: str | Path, points: list[str] | None = N
         done["E_mag"] = 0.0
     done["group"] = [_group_label(r, columns) for _, r in done.iterrows()]
     replicas = done.groupby(["group", "E_mag"]).size()
-    reps = number(int(replicas.max())) if replicas.min() == replicas.max() else \
-        f"{number(int(replicas.min()))}-{number(int(replicas.max()))}"
+    reps = (
+        number(int(replicas.max()))
+        if replicas.min() == replicas.max()
+        else f"{number(int(replicas.min()))}-{number(int(replicas.max()))}"
+    )
     groups = list(dict.fromkeys(done.sort_values("index")["group"]))
     colours = {g: f"C{k % 10}" for k, g in enumerate(groups)}
 
@@ -157,12 +183,18 @@ def plot_results(path: str | Path, out: str | Path, points: list[str] | None = N
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=colours[g], marker="o", ls="-", label=g) for g in groups]
-    handles += [Line2D([], [], color="0.3", marker="o", ls="-", label="all remaining particles"),
-                Line2D([], [], color="0.3", marker="s", mfc="white", ls="--", label="deposited particles")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), fontsize=9,
-               frameon=False)
-    fig.suptitle(f"{Path(path).name}: figures of merit against the field; {_scene_line(done)}; "
-                 f"mean ± standard error over {reps} replicas", fontsize=11)
+    handles += [
+        Line2D([], [], color="0.3", marker="o", ls="-", label="all remaining particles"),
+        Line2D([], [], color="0.3", marker="s", mfc="white", ls="--", label="deposited particles"),
+    ]
+    fig.legend(
+        handles=handles, loc="outside lower center", ncol=min(len(handles), 4), fontsize=9, frameon=False
+    )
+    fig.suptitle(
+        f"{Path(path).name}: figures of merit against the field; {_scene_line(done)}; "
+        f"mean ± standard error over {reps} replicas",
+        fontsize=11,
+    )
     target = out / "figures_of_merit.png"
     fig.savefig(target, dpi=110)
     plt.close(fig)
@@ -180,7 +212,7 @@ def _deposits(path, out: Path, done, chosen, plt) -> Path:
     with h5py.File(path, "r", locking=False) as f:
         for _, row in chosen.iterrows():
             start, count = int(row["positions_offset"]), int(row["positions_count"])
-            pos = f["positions"][start:start + count]
+            pos = f["positions"][start : start + count]
             if math.isfinite(row["wall_x"]):
                 distance = row["wall_facing"] * (pos[:, 0] - row["wall_x"])  # centre to the wall (m)
                 on_wall = distance - row["radius"] <= max(1e-3, 1e-3) * row["radius"] + 1e-12
@@ -199,8 +231,9 @@ def _deposits(path, out: Path, done, chosen, plt) -> Path:
     n = len(shown)
     ncols = min(n, 3)
     nrows = (n + ncols - 1) // ncols
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.7 * ncols + 1.2, 4.9 * nrows + 0.9), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(4.7 * ncols + 1.2, 4.9 * nrows + 0.9), squeeze=False, layout="constrained"
+    )
     for ax, (row, pos, distance, on_wall) in zip(axes.flat, shown, strict=False):
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
@@ -212,31 +245,65 @@ def _deposits(path, out: Path, done, chosen, plt) -> Path:
         diameter = 2.0 * radius * width_pt / (2.0 * lim)
         far = ~on_wall
         order = np.argsort(-distance[far])  # the nearest to the wall on top
-        ax.scatter(pos[far, 1][order], pos[far, 2][order], c=distance[far][order], cmap=cmap, norm=norm,
-                   marker="^", s=max(diameter * 1.3, 4.0) ** 2, linewidths=0, zorder=2)
-        ax.scatter(pos[on_wall, 1], pos[on_wall, 2], color=DEPOSITED_COLOUR, marker="o",
-                   s=max(diameter, 2.0) ** 2, linewidths=0, zorder=3)
+        ax.scatter(
+            pos[far, 1][order],
+            pos[far, 2][order],
+            c=distance[far][order],
+            cmap=cmap,
+            norm=norm,
+            marker="^",
+            s=max(diameter * 1.3, 4.0) ** 2,
+            linewidths=0,
+            zorder=2,
+        )
+        ax.scatter(
+            pos[on_wall, 1],
+            pos[on_wall, 2],
+            color=DEPOSITED_COLOUR,
+            marker="o",
+            s=max(diameter, 2.0) ** 2,
+            linewidths=0,
+            zorder=3,
+        )
         ax.add_patch(plt.Circle((0, 0), d_tar, fill=False, ls="--", color="C3", lw=1.0, zorder=4))
         ax.set_xlabel("y (m)")
         ax.set_ylabel("z (m)")
         ax.grid(True, alpha=0.25)
-        ax.set_title(f"|E| = {number(row['E_mag'])} N/C, {row['group']}\nseed {row['seed']}: "
-                     f"on the wall {row['dep_fraction']:.2f}, "
-                     f"within d_tar {row['fom_deposition_fraction']:.2f}",
-                     fontsize=9)
+        ax.set_title(
+            f"|E| = {number(row['E_mag'])} N/C, {row['group']}\nseed {row['seed']}: "
+            f"on the wall {row['dep_fraction']:.2f}, "
+            f"within d_tar {row['fom_deposition_fraction']:.2f}",
+            fontsize=9,
+        )
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    fig.colorbar(sm, ax=axes, label="distance from the wall (m)", shrink=0.85,
-                 extend="max" if every_free.max() > top else "neither")
-    handles = [Line2D([], [], color=DEPOSITED_COLOUR, marker="o", ls="none", ms=7,
-                      label="deposited (touching the wall)"),
-               Line2D([], [], color=cmap(0.6), marker="^", ls="none", ms=7,
-                      label="free (colour: distance from the wall)"),
-               Line2D([], [], color="C3", ls="--", label=f"d_tar = {number(d_tar)} m")]
+    fig.colorbar(
+        sm,
+        ax=axes,
+        label="distance from the wall (m)",
+        shrink=0.85,
+        extend="max" if every_free.max() > top else "neither",
+    )
+    handles = [
+        Line2D(
+            [], [], color=DEPOSITED_COLOUR, marker="o", ls="none", ms=7, label="deposited (touching the wall)"
+        ),
+        Line2D(
+            [],
+            [],
+            color=cmap(0.6),
+            marker="^",
+            ls="none",
+            ms=7,
+            label="free (colour: distance from the wall)",
+        ),
+        Line2D([], [], color="C3", ls="--", label=f"d_tar = {number(d_tar)} m"),
+    ]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
-    fig.suptitle(f"{Path(path).name}: final positions seen from the wall (y-z plane); {_scene_line(done)}",
-                 fontsize=11)
+    fig.suptitle(
+        f"{Path(path).name}: final positions seen from the wall (y-z plane); {_scene_line(done)}", fontsize=11
+    )
     target = out / "deposits.png"
     fig.savefig(target, dpi=110)
     plt.close(fig)

@@ -17,13 +17,22 @@ from solver.provenance import git_commit
 from .grid import Point
 
 #: per-point numbers written to the results table besides the parameters
-STEP_KEYS = ("accepted", "rejected", "iterations_mean", "dt_min", "dt_max", "force_evaluations",
-             "contact_passes_mean")
+STEP_KEYS = (
+    "accepted",
+    "rejected",
+    "iterations_mean",
+    "dt_min",
+    "dt_max",
+    "force_evaluations",
+    "contact_passes_mean",
+)
 OVERLAP_KEYS = ("run_max_pair_overlap", "final_max_pair_overlap", "run_max_wall_penetration")
 RESULT_FLOATS = (
-    tuple(f"fom_{k}" for k in FOM_KEYS) + ("fom_d_tar",)
+    tuple(f"fom_{k}" for k in FOM_KEYS)
+    + ("fom_d_tar",)
     + tuple(f"dep_{k}" for k in FOM_KEYS)
-    + tuple(f"steps_{k}" for k in STEP_KEYS) + OVERLAP_KEYS
+    + tuple(f"steps_{k}" for k in STEP_KEYS)
+    + OVERLAP_KEYS
     + ("ledger_drift_relative", "t_end", "wall_time_s")
 )
 

@@ -50,12 +50,17 @@ def _axis_columns(sweep: Sweep) -> list[tuple[str, object]]:
         if axis in ("E", "B"):
             cols += [(f"{axis}_{c}", np.float64) for c in "xyz"]
         elif axis == "restitution":
-            cols += [("restitution_law", "S8"), ("restitution_e0", np.float64),
-                     ("restitution_e_min", np.float64), ("restitution_v_star", np.float64)]
+            cols += [
+                ("restitution_law", "S8"),
+                ("restitution_e0", np.float64),
+                ("restitution_e_min", np.float64),
+                ("restitution_v_star", np.float64),
+            ]
         else:
             values = [p.params.get(axis) for p in sweep.points]
-            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                          for v in values if v is not None)
+            numeric = all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values if v is not None
+            )
             cols.append((axis, np.float64 if numeric else STR))
     return cols
 
@@ -69,8 +74,14 @@ def _axis_values(sweep: Sweep, point: Point, dtype: np.dtype) -> dict:
             out.update({f"{axis}_{c}": float(v) for c, v in zip("xyz", vec, strict=True)})
         elif axis == "restitution":
             law = value or {"law": "", "e0": math.nan, "e_min": math.nan, "v_star": math.nan}
-            out.update({"restitution_law": law["law"].encode(), "restitution_e0": law["e0"],
-                        "restitution_e_min": law["e_min"], "restitution_v_star": law["v_star"]})
+            out.update(
+                {
+                    "restitution_law": law["law"].encode(),
+                    "restitution_e0": law["e0"],
+                    "restitution_e_min": law["e_min"],
+                    "restitution_v_star": law["v_star"],
+                }
+            )
         elif dtype[axis].kind == "f":
             out[axis] = math.nan if value is None else float(value)
         else:  # a column of mixed or non-numeric values: JSON text, "" where a point lacks it
@@ -81,17 +92,27 @@ def _axis_values(sweep: Sweep, point: Point, dtype: np.dtype) -> dict:
 def results_dtype(sweep: Sweep) -> np.dtype:
     fields = [("point_id", "S16"), ("index", np.int64), ("seed", np.int64), ("replica", np.int64)]
     fields += _axis_columns(sweep)
-    fields += [("status", "S8"), ("message", STR), ("attempts", np.int32), ("version", STR),
-               ("rank", np.int32), ("host", STR), ("finished", np.float64),
-               ("positions_offset", np.int64), ("positions_count", np.int64)]
+    fields += [
+        ("status", "S8"),
+        ("message", STR),
+        ("attempts", np.int32),
+        ("version", STR),
+        ("rank", np.int32),
+        ("host", STR),
+        ("finished", np.float64),
+        ("positions_offset", np.int64),
+        ("positions_count", np.int64),
+    ]
     fields += [(k, np.float64) for k in RESULT_FLOATS]
     return np.dtype(fields)
 
 
-ATTEMPT_DTYPE = np.dtype([("point_id", "S16"), ("time", np.float64), ("host", STR), ("pid", np.int64),
-                          ("rank", np.int32)])
-POINT_DTYPE = np.dtype([("point_id", "S16"), ("index", np.int64), ("seed", np.int64),
-                        ("replica", np.int64), ("params", STR)])
+ATTEMPT_DTYPE = np.dtype(
+    [("point_id", "S16"), ("time", np.float64), ("host", STR), ("pid", np.int64), ("rank", np.int32)]
+)
+POINT_DTYPE = np.dtype(
+    [("point_id", "S16"), ("index", np.int64), ("seed", np.int64), ("replica", np.int64), ("params", STR)]
+)
 
 
 DATASETS = ("points", "results", "attempts", "runs", "abandoned", "positions")
@@ -117,8 +138,10 @@ class Store:
         exists = self.path.exists()
         if exists and not h5py.is_hdf5(self.path):
             if self.path.stat().st_size > 0:
-                raise SweepError(f"results file '{self.path}' exists and is not an HDF5 file; it is left "
-                                 f"as it is; choose another --out")
+                raise SweepError(
+                    f"results file '{self.path}' exists and is not an HDF5 file; it is left "
+                    f"as it is; choose another --out"
+                )
             exists = False  # an empty file (e.g. touched): nothing in it to keep
         if exists:
             self._inspect()  # read-only first: a file that is not ours is never opened for writing
@@ -128,8 +151,9 @@ class Store:
         try:
             self.file = h5py.File(self.path, "a")
         except OSError as exc:
-            raise SweepError(f"results file '{self.path}': cannot open for writing ({exc})".replace(
-                "\n", " ")) from None
+            raise SweepError(
+                f"results file '{self.path}': cannot open for writing ({exc})".replace("\n", " ")
+            ) from None
         if self.created:
             return
         if self.file.attrs.get("format") == FORMAT:
@@ -138,8 +162,10 @@ class Store:
             self._check_resume(force)
         elif len(self.file.keys()) > 0 or len(self.file.attrs) > 0:
             self.file.close()
-            raise SweepError(f"results file '{self.path}' exists and is not a sweep file; it is left as it "
-                             f"is; choose another --out")
+            raise SweepError(
+                f"results file '{self.path}' exists and is not a sweep file; it is left as it "
+                f"is; choose another --out"
+            )
         else:  # an empty HDF5 file
             self._create(self.file)
 
@@ -153,13 +179,18 @@ class Store:
         except OSError as exc:
             why = " ".join(str(exc).split())
             if "unable to lock file" in why:
-                raise SweepError(f"results file '{self.path}' is open for writing by another process; "
-                                 f"choose another --out") from None
-            raise SweepError(f"results file '{self.path}' exists but cannot be read as HDF5 (truncated or "
-                             f"damaged: {why}); it is left as it is; choose another --out") from None
+                raise SweepError(
+                    f"results file '{self.path}' is open for writing by another process; choose another --out"
+                ) from None
+            raise SweepError(
+                f"results file '{self.path}' exists but cannot be read as HDF5 (truncated or "
+                f"damaged: {why}); it is left as it is; choose another --out"
+            ) from None
         if fmt != FORMAT and not empty:
-            raise SweepError(f"results file '{self.path}' exists and is not a sweep file; it is left as it "
-                             f"is; choose another --out")
+            raise SweepError(
+                f"results file '{self.path}' exists and is not a sweep file; it is left as it "
+                f"is; choose another --out"
+            )
 
     def _create_new(self) -> None:
         """Build the file under a temporary name, then rename it into place."""
@@ -179,9 +210,11 @@ class Store:
         f = self.file
         if "results" in f and f["results"].shape[0] > 0:
             f.close()
-            raise SweepError(f"results file '{self.path}' is damaged (tables missing: "
-                             f"{', '.join(n for n in DATASETS if n not in f)}) but holds results; it is left "
-                             f"as it is; choose another --out")
+            raise SweepError(
+                f"results file '{self.path}' is damaged (tables missing: "
+                f"{', '.join(n for n in DATASETS if n not in f)}) but holds results; it is left "
+                f"as it is; choose another --out"
+            )
         for name in list(f.keys()):
             del f[name]
         for name in list(f.attrs.keys()):
@@ -205,8 +238,7 @@ class Store:
         f.create_dataset("attempts", shape=(0,), maxshape=(None,), dtype=ATTEMPT_DTYPE, chunks=(256,))
         f.create_dataset("runs", shape=(0,), maxshape=(None,), dtype=STR, chunks=(16,))
         f.create_dataset("abandoned", shape=(0,), maxshape=(None,), dtype="S16", chunks=(64,))
-        f.create_dataset("positions", shape=(0, 3), maxshape=(None, 3), dtype=np.float64,
-                         chunks=(8192, 3))
+        f.create_dataset("positions", shape=(0, 3), maxshape=(None, 3), dtype=np.float64, chunks=(8192, 3))
         f.flush()
 
     def discard_if_new(self) -> None:
@@ -232,12 +264,15 @@ class Store:
             problems.append(f"it was written by solver {old_code}, this is {code_version()}")
         if problems and not force:
             f.close()
-            raise SweepError(f"results file '{self.path}': refusing to resume: {'; '.join(problems)} "
-                             f"(use another --out, or --force to resume anyway)")
+            raise SweepError(
+                f"results file '{self.path}': refusing to resume: {'; '.join(problems)} "
+                f"(use another --out, or --force to resume anyway)"
+            )
         if f["results"].dtype != self.dtype:
             f.close()
-            raise SweepError(f"results file '{self.path}': its results table has other columns; "
-                             f"use another --out")
+            raise SweepError(
+                f"results file '{self.path}': its results table has other columns; use another --out"
+            )
 
     # ---------------------------------------------------------------- queries
     def latest_status(self) -> dict[str, str]:
@@ -424,9 +459,14 @@ class LockFile:
         self.held = False
 
     def _info(self) -> dict:
-        return {"host": socket.gethostname(), "pid": os.getpid(), "start": _process_start(os.getpid()),
-                "job_id": os.environ.get("SLURM_JOB_ID", ""),
-                "restart": os.environ.get("SLURM_RESTART_COUNT", "0"), "time": time.time()}
+        return {
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+            "start": _process_start(os.getpid()),
+            "job_id": os.environ.get("SLURM_JOB_ID", ""),
+            "restart": os.environ.get("SLURM_RESTART_COUNT", "0"),
+            "time": time.time(),
+        }
 
     def _stale(self, info: dict) -> str | None:
         if info.get("host") == socket.gethostname():
@@ -455,8 +495,12 @@ class LockFile:
 
             if shutil.which("squeue"):
                 try:
-                    out = subprocess.run(["squeue", "-h", "-j", str(job), "-o", "%T"], capture_output=True,
-                                         text=True, timeout=20)
+                    out = subprocess.run(
+                        ["squeue", "-h", "-j", str(job), "-o", "%T"],
+                        capture_output=True,
+                        text=True,
+                        timeout=20,
+                    )
                 except (OSError, subprocess.SubprocessError):
                     return None
                 if out.returncode != 0 or not out.stdout.strip():
@@ -468,8 +512,9 @@ class LockFile:
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
             except IsADirectoryError:
-                raise SweepError(f"lock file {self.path} is a directory; remove it or choose another "
-                                 f"--out") from None
+                raise SweepError(
+                    f"lock file {self.path} is a directory; remove it or choose another --out"
+                ) from None
             except FileExistsError:
                 try:
                     info = json.loads(self.path.read_text() or "{}")
@@ -480,16 +525,20 @@ class LockFile:
                     raise SweepError(
                         f"results file is in use: lock {self.path} held by host {info.get('host')}, pid "
                         f"{info.get('pid')}, job {info.get('job_id') or '-'}; if that run is gone, delete "
-                        f"the lock file") from None
+                        f"the lock file"
+                    ) from None
                 try:
                     self.path.unlink(missing_ok=True)
                 except OSError as exc:
-                    raise SweepError(f"cannot remove the stale lock {self.path} ({reason}): "
-                                     f"{exc.strerror or exc}") from None
+                    raise SweepError(
+                        f"cannot remove the stale lock {self.path} ({reason}): {exc.strerror or exc}"
+                    ) from None
                 continue
             except OSError as exc:  # a read-only file system, a folder without write permission
-                raise SweepError(f"--out '{self.path.with_suffix('')}': cannot create the lock file "
-                                 f"{self.path} ({exc.strerror or exc}); choose a writable folder") from None
+                raise SweepError(
+                    f"--out '{self.path.with_suffix('')}': cannot create the lock file "
+                    f"{self.path} ({exc.strerror or exc}); choose a writable folder"
+                ) from None
             try:
                 with os.fdopen(fd, "w") as fh:
                     json.dump(self._info(), fh)

@@ -160,13 +160,16 @@ def _check_results(out: Path, sweep: Sweep) -> None:
         with h5py.File(out, "r", locking=False) as f:
             fmt, fingerprint = f.attrs.get("format"), f.attrs.get("fingerprint")
     except OSError as exc:
-        raise SweepError(f"--out '{out}': exists and is not a readable HDF5 file "
-                         f"({' '.join(str(exc).split())})") from None
+        raise SweepError(
+            f"--out '{out}': exists and is not a readable HDF5 file ({' '.join(str(exc).split())})"
+        ) from None
     if fmt != FORMAT:
         raise SweepError(f"--out '{out}': exists and is not a sweep results file; choose another --out")
     if fingerprint != sweep.fingerprint:
-        raise SweepError(f"--out '{out}': was written for a different sweep definition; choose another --out "
-                         f"(or resume it by hand with python -m sweep run --force)")
+        raise SweepError(
+            f"--out '{out}': was written for a different sweep definition; choose another --out "
+            f"(or resume it by hand with python -m sweep run --force)"
+        )
 
 
 # ---------------------------------------------------------------- rendering
@@ -199,8 +202,10 @@ def render(args) -> Job:
     python = _python(args)
     requeue = bool(args.requeue)
     if requeue and limit < MIN_REQUEUE_LIMIT:
-        raise SweepError(f"--time {args.time}: with --requeue at least 00:02:00 (the warning signal must "
-                         f"leave time to checkpoint; Slurm may send it up to 60 s early)")
+        raise SweepError(
+            f"--time {args.time}: with --requeue at least 00:02:00 (the warning signal must "
+            f"leave time to checkpoint; Slurm may send it up to 60 s early)"
+        )
     if requeue:
         grace, lead = checkpoint_timing(limit, sweep.point_wall_time)
     else:
@@ -231,11 +236,14 @@ def render(args) -> Job:
     try:
         template = (TEMPLATES / name).read_text()
     except OSError:
-        raise SweepError(f"batch template {TEMPLATES / name} not found (submit needs the project's "
-                         f"slurm/ folder: an editable install or a checkout)") from None
+        raise SweepError(
+            f"batch template {TEMPLATES / name} not found (submit needs the project's "
+            f"slurm/ folder: an editable install or a checkout)"
+        ) from None
     script = _fill(template, values)
-    return Job(script=script, script_path=script_path, log_pattern=str(out) + ".slurm-%j.log", out=out,
-               sweep=sweep)
+    return Job(
+        script=script, script_path=script_path, log_pattern=str(out) + ".slurm-%j.log", out=out, sweep=sweep
+    )
 
 
 def submit(args) -> int:
@@ -253,24 +261,35 @@ def submit(args) -> int:
         return 0
     sbatch = shutil.which("sbatch")
     if sbatch is None:
-        print("error: sbatch not found (is Slurm installed here?); --dry-run prints the script",
-              file=sys.stderr)
+        print(
+            "error: sbatch not found (is Slurm installed here?); --dry-run prints the script", file=sys.stderr
+        )
         return 2
     job.script_path.write_text(job.script)
     try:
-        proc = subprocess.run([sbatch, "--parsable", str(job.script_path)], capture_output=True, text=True,
-                              cwd=job.out.parent, timeout=120)
+        proc = subprocess.run(
+            [sbatch, "--parsable", str(job.script_path)],
+            capture_output=True,
+            text=True,
+            cwd=job.out.parent,
+            timeout=120,
+        )
     except (OSError, subprocess.SubprocessError) as exc:
         print(f"error: sbatch failed: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     if proc.returncode != 0:
-        print(f"error: sbatch refused the job: {' '.join(proc.stderr.split()) or proc.returncode}",
-              file=sys.stderr)
+        print(
+            f"error: sbatch refused the job: {' '.join(proc.stderr.split()) or proc.returncode}",
+            file=sys.stderr,
+        )
         return 2
     job_id = proc.stdout.strip().split(";")[0]
     print(job_id)
-    print(f"sweep: submitted job {job_id}: {len(job.sweep.points)} points -> {job.out}; "
-          f"log {job.log_pattern.replace('%j', job_id)}; script {job.script_path}", file=sys.stderr)
+    print(
+        f"sweep: submitted job {job_id}: {len(job.sweep.points)} points -> {job.out}; "
+        f"log {job.log_pattern.replace('%j', job_id)}; script {job.script_path}",
+        file=sys.stderr,
+    )
     return 0
 
 
@@ -304,8 +323,9 @@ def state(path: str | Path, since: float = 0.0) -> tuple[int, int, int, str]:
     return len(latest), done, total, outcome.replace(" ", "_")
 
 
-def stale_mpich_segments(folder: str | Path = "/dev/shm", uid: int | None = None,
-                         min_age: float = 0.0) -> list[Path]:
+def stale_mpich_segments(
+    folder: str | Path = "/dev/shm", uid: int | None = None, min_age: float = 0.0
+) -> list[Path]:
     """MPICH shared-memory segments of this user that no process has mapped or open (and,
     with ``min_age``, unchanged for that many seconds).
 
@@ -352,14 +372,16 @@ def stale_mpich_segments(folder: str | Path = "/dev/shm", uid: int | None = None
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sweep.submit",
-                                description="helper of the Slurm batch scripts")
+    p = argparse.ArgumentParser(
+        prog="python -m sweep.submit", description="helper of the Slurm batch scripts"
+    )
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("state", help="print RESULTS DONE TOTAL OUTCOME of a results file")
     s.add_argument("results")
     s.add_argument("--since", type=float, default=0.0, help="only a run started at or after this unix time")
-    c = sub.add_parser("clean-shm",
-                       help="remove this user's MPICH shared-memory segments that no process uses")
+    c = sub.add_parser(
+        "clean-shm", help="remove this user's MPICH shared-memory segments that no process uses"
+    )
     c.add_argument("--folder", default="/dev/shm")
     args = p.parse_args(argv)
     if args.command == "clean-shm":

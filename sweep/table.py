@@ -48,29 +48,54 @@ class Figure:
 
 
 DERIVED = {
-    "dep_fraction": Figure("on wall", "-", "on wall: fraction of the N particles touching the wall at the "
-                                           "end"),
-    "thickness": Figure("thickness", "m", "thickness: distance of the mean x of the remaining particles "
-                                          "from the wall"),
-    "dep_thickness": Figure("dep thickness", "m", "dep thickness: distance of the mean x of the deposited "
-                                                  "particles from the wall"),
+    "dep_fraction": Figure(
+        "on wall", "-", "on wall: fraction of the N particles touching the wall at the end"
+    ),
+    "thickness": Figure(
+        "thickness", "m", "thickness: distance of the mean x of the remaining particles from the wall"
+    ),
+    "dep_thickness": Figure(
+        "dep thickness", "m", "dep thickness: distance of the mean x of the deposited particles from the wall"
+    ),
     "removed_fraction": Figure("removed", "-", "removed: fraction of N that left the window"),
 }
 
 _FOM_NAMES = {
-    "deposition_fraction": ("within d_tar", "-", "within d_tar: fraction of the N particles within d_tar of "
-                                                 "the target axis"),
-    "mean_x": ("mean x", "m", ""), "var_x": ("var x", "m^2", ""), "std_x": ("std x", "m", ""),
-    "mean_d": ("mean d", "m", "d: radial distance from the target axis"), "var_d": ("var d", "m^2", ""),
-    "std_d": ("std d", "m", ""), "skew_x": ("skew x", "-", ""), "kurt_x": ("kurt x", "-", ""),
-    "skew_d": ("skew d", "-", ""), "kurt_d": ("kurt d", "-", ""), "count": ("count", "-", ""),
-    "removed": ("removed", "-", ""), "d_tar": ("d_tar", "m", ""),
+    "deposition_fraction": (
+        "within d_tar",
+        "-",
+        "within d_tar: fraction of the N particles within d_tar of the target axis",
+    ),
+    "mean_x": ("mean x", "m", ""),
+    "var_x": ("var x", "m^2", ""),
+    "std_x": ("std x", "m", ""),
+    "mean_d": ("mean d", "m", "d: radial distance from the target axis"),
+    "var_d": ("var d", "m^2", ""),
+    "std_d": ("std d", "m", ""),
+    "skew_x": ("skew x", "-", ""),
+    "kurt_x": ("kurt x", "-", ""),
+    "skew_d": ("skew d", "-", ""),
+    "kurt_d": ("kurt d", "-", ""),
+    "count": ("count", "-", ""),
+    "removed": ("removed", "-", ""),
+    "d_tar": ("d_tar", "m", ""),
 }
 
 _UNITS = {
-    "E_x": "N/C", "E_y": "N/C", "E_z": "N/C", "B_x": "T", "B_y": "T", "B_z": "T",
-    "restitution_v_star": "m/s", "steps_dt_min": "s", "steps_dt_max": "s", "t_end": "s",
-    "wall_time_s": "s", "finished": "s", "run_max_pair_overlap": "radii", "final_max_pair_overlap": "radii",
+    "E_x": "N/C",
+    "E_y": "N/C",
+    "E_z": "N/C",
+    "B_x": "T",
+    "B_y": "T",
+    "B_z": "T",
+    "restitution_v_star": "m/s",
+    "steps_dt_min": "s",
+    "steps_dt_max": "s",
+    "t_end": "s",
+    "wall_time_s": "s",
+    "finished": "s",
+    "run_max_pair_overlap": "radii",
+    "final_max_pair_overlap": "radii",
     "run_max_wall_penetration": "radii",
 }
 
@@ -80,8 +105,8 @@ def figure_info(name: str) -> Figure:
     if name in DERIVED:
         return DERIVED[name]
     for prefix, who in (("fom_", ""), ("dep_", "dep ")):
-        if name.startswith(prefix) and name[len(prefix):] in _FOM_NAMES:
-            header, unit, note = _FOM_NAMES[name[len(prefix):]]
+        if name.startswith(prefix) and name[len(prefix) :] in _FOM_NAMES:
+            header, unit, note = _FOM_NAMES[name[len(prefix) :]]
             if who and note:
                 note = "dep " + note
             return Figure(who + header, unit, note)
@@ -113,7 +138,7 @@ def _se_decimals(se: float) -> int:
     """Decimals that give the error two significant digits when it starts with 1 or 2, one
     otherwise (0.012 -> 3, 0.0088 -> 3, 0.32 -> 1)."""
     exp = int(math.floor(math.log10(se)))
-    lead = int(se / 10 ** exp + 1e-9)
+    lead = int(se / 10**exp + 1e-9)
     return max(0, (1 if lead < 3 else 0) - exp)
 
 
@@ -129,7 +154,7 @@ def mean_se(mean: float, se: float, n: int) -> tuple[str, str]:
     scale = max(abs(mean), se)
     if scale >= 1e6 or scale < 1e-3:  # scientific, with a common exponent
         exp = int(math.floor(math.log10(scale)))
-        m, s = mean / 10 ** exp, se / 10 ** exp
+        m, s = mean / 10**exp, se / 10**exp
         decimals = min(_se_decimals(s), 6)
         return f"{m:.{decimals}f}e{exp:+03d}", f"{se:.1e}"
     decimals = _se_decimals(se)
@@ -148,7 +173,7 @@ def parameter_columns(frame: pd.DataFrame) -> list[str]:
     table keeps the axis columns there, in the sweep's order)."""
     cols = list(frame.columns)
     try:
-        return cols[cols.index("replica") + 1:cols.index("status")]
+        return cols[cols.index("replica") + 1 : cols.index("status")]
     except ValueError:
         return []
 
@@ -236,13 +261,16 @@ def parameter_view(frame: pd.DataFrame, params: list[str]) -> tuple[list, list[s
                 else:
                     texts.append("-")
             cols.append(("restitution", "-", texts))
-            notes.append("restitution: a constant coefficient e, or the law e = max(e0 (1 - dv/v*), e_min) "
-                         "as e0/e_min/v* (v* in m/s)")
+            notes.append(
+                "restitution: a constant coefficient e, or the law e = max(e0 (1 - dv/v*), e_min) "
+                "as e0/e_min/v* (v* in m/s)"
+            )
             continue
         done.add(name)
         header = name.rsplit(".", 1)[-1]
-        cols.append((header, _UNITS.get(name, ""), [number(v) if not isinstance(v, str) else v
-                                                     for v in frame[name]]))
+        cols.append(
+            (header, _UNITS.get(name, ""), [number(v) if not isinstance(v, str) else v for v in frame[name]])
+        )
         if header != name:
             notes.append(f"{header}: {name}")
     if any("-" in texts for _, _, texts in cols):
@@ -261,9 +289,11 @@ def resolve_figures(frame: pd.DataFrame, names: list[str] | None) -> list[str]:
     bad = [n for n in names if n not in numeric]
     if bad:
         fom = sorted(k[4:] for k in frame.columns if k.startswith("fom_"))
-        raise SweepError(f"--columns {','.join(bad)}: not a figure of this file; allowed: "
-                         f"{', '.join(DERIVED)}, fom_<x> and dep_<x> for x in {', '.join(fom)}, "
-                         f"or any numeric column of --all")
+        raise SweepError(
+            f"--columns {','.join(bad)}: not a figure of this file; allowed: "
+            f"{', '.join(DERIVED)}, fom_<x> and dep_<x> for x in {', '.join(fom)}, "
+            f"or any numeric column of --all"
+        )
     return list(names)
 
 
@@ -285,14 +315,26 @@ def _summary_line(frame: pd.DataFrame, path: str | Path, groups: int | None) -> 
         bits[0] += f"; {groups} grid points x {frame['replica'].nunique()} replicas"
     if not done.empty:
         n = (done["fom_count"] + done["fom_removed"]).unique()
-        bits.append("N = " + ("/".join(number(v) for v in sorted(n)) if len(n) < 4 else
-                              f"{number(n.min())}-{number(n.max())}"))
+        bits.append(
+            "N = "
+            + (
+                "/".join(number(v) for v in sorted(n))
+                if len(n) < 4
+                else f"{number(n.min())}-{number(n.max())}"
+            )
+        )
         t = done["t_end"].unique()
-        bits.append(("duration " + number(t[0]) + " s") if len(t) == 1 else
-                    f"duration {number(t.min())}-{number(t.max())} s")
+        bits.append(
+            ("duration " + number(t[0]) + " s")
+            if len(t) == 1
+            else f"duration {number(t.min())}-{number(t.max())} s"
+        )
         d = done["fom_d_tar"].unique()
-        bits.append(("d_tar = " + number(d[0]) + " m") if len(d) == 1 else
-                    f"d_tar {number(d.min())}-{number(d.max())} m")
+        bits.append(
+            ("d_tar = " + number(d[0]) + " m")
+            if len(d) == 1
+            else f"d_tar {number(d.min())}-{number(d.max())} m"
+        )
     return "; ".join(bits)
 
 
@@ -318,12 +360,20 @@ def grouped_view(frame: pd.DataFrame, path: str | Path, figures: list[str]) -> V
     pcols, notes = parameter_view(data, params)
     cols = [(h, u, t, "right") for h, u, t in pcols]
     partial = (data["done"] < data["points"]).any()
-    cols.append(("n", "", [f"{d}/{p}" if partial else str(d) for d, p in zip(data["done"], data["points"],
-                                                                             strict=True)], "right"))
+    cols.append(
+        (
+            "n",
+            "",
+            [f"{d}/{p}" if partial else str(d) for d, p in zip(data["done"], data["points"], strict=True)],
+            "right",
+        )
+    )
     for f in figures:
         info = figure_info(f)
-        pairs = [mean_se(m, s, n) for m, s, n in zip(data[f + "_mean"], data[f + "_se"], data[f + "_n"],
-                                                      strict=True)]
+        pairs = [
+            mean_se(m, s, n)
+            for m, s, n in zip(data[f + "_mean"], data[f + "_se"], data[f + "_n"], strict=True)
+        ]
         cols.append((info.header, info.unit, pairs, "pm"))
         if info.note:
             notes.append(info.note)
@@ -338,10 +388,12 @@ def replica_view(frame: pd.DataFrame, path: str | Path, figures: list[str]) -> V
     """One row per point of the file (replica): id, seed, status, parameters, figures."""
     params = parameter_columns(frame)
     pcols, notes = parameter_view(frame, params)
-    cols = [("index", "", [str(i) for i in frame["index"]], "right"),
-            ("point_id", "", list(frame["point_id"]), "left"),
-            ("seed", "", [str(s) for s in frame["seed"]], "right"),
-            ("status", "", list(frame["status"]), "left")]
+    cols = [
+        ("index", "", [str(i) for i in frame["index"]], "right"),
+        ("point_id", "", list(frame["point_id"]), "left"),
+        ("seed", "", [str(s) for s in frame["seed"]], "right"),
+        ("status", "", list(frame["status"]), "left"),
+    ]
     cols += [(h, u, t, "right") for h, u, t in pcols]
     for f in figures:
         info = figure_info(f)
@@ -363,8 +415,12 @@ def every_view(frame: pd.DataFrame, path: str | Path) -> View:
         unit = figure_info(c).unit if c not in ("index", "seed", "replica", "rank", "attempts") else ""
         texts = [v if isinstance(v, str) else number(v) for v in frame[c]]
         cols.append((c, unit, texts, "left" if frame[c].dtype == object else "right"))
-    return View(_summary_line(frame, path, None), cols, ["units of the columns in the second header line; "
-                                                        "docs/model.md §6 defines the figures"], frame)
+    return View(
+        _summary_line(frame, path, None),
+        cols,
+        ["units of the columns in the second header line; docs/model.md §6 defines the figures"],
+        frame,
+    )
 
 
 # ---------------------------------------------------------------- rendering
@@ -399,8 +455,9 @@ def render(view: View, width: int | None = WIDTH) -> str:
         while len(cols) > 1 and _total(cols, gap, pm) > width and cols[-1][3] == "pm":
             dropped.insert(0, cols.pop()[0])
     if dropped:
-        notes.append(f"left out to fit {width} columns: {', '.join(dropped)} (choose with --columns, or "
-                     f"--csv)")
+        notes.append(
+            f"left out to fit {width} columns: {', '.join(dropped)} (choose with --columns, or --csv)"
+        )
     widths = [_cell_width(c, pm) for c in cols]
     n_rows = len(cols[0][2]) if cols else 0
 
@@ -455,8 +512,14 @@ def emit(text: str) -> None:
         os.dup2(devnull, sys.stdout.fileno())
 
 
-def table(path: str | Path, csv: bool = False, every: bool = False, replicas: bool = False,
-          columns: list[str] | None = None, width: int | None = None) -> str:
+def table(
+    path: str | Path,
+    csv: bool = False,
+    every: bool = False,
+    replicas: bool = False,
+    columns: list[str] | None = None,
+    width: int | None = None,
+) -> str:
     """The text (or CSV) ``python -m sweep table`` prints."""
     frame = load(path)
     if frame.empty:

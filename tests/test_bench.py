@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from solver.bench import scene_benchmark
-from solver.scene import load_setting
 from solver.bench_kernels import kernel_benchmark
+from solver.scene import load_setting
 from sweep.bench import DISPATCH_LATENCY, replay
 
 PAPER_LITERAL = load_setting("paper-literal")

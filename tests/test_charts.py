@@ -23,8 +23,18 @@ def results(tmp_path_factory):
     rng = np.random.default_rng(1)
     for point in sweep.points:
         row = {key: 0.5 for key in RESULT_FLOATS}
-        row.update({"status": "done", "message": "", "version": "test", "fom_count": 40.0, "fom_removed": 0.0,
-                    "dep_count": 30.0, "fom_d_tar": 2.0, "t_end": 0.04})
+        row.update(
+            {
+                "status": "done",
+                "message": "",
+                "version": "test",
+                "fom_count": 40.0,
+                "fom_removed": 0.0,
+                "dep_count": 30.0,
+                "fom_d_tar": 2.0,
+                "t_end": 0.04,
+            }
+        )
         pos = np.column_stack([np.full(40, 5.95), rng.normal(0, 0.5, 40), rng.normal(0, 0.5, 40)])
         pos[30:, 0] = 5.0  # ten free particles a metre from the wall
         store.write_row(point, row, pos, 0, "host", 1)

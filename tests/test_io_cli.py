@@ -24,14 +24,22 @@ TIMEOUT = 120
 def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT)
-    return subprocess.run([sys.executable, "-m", "solver", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=TIMEOUT)
+    return subprocess.run(
+        [sys.executable, "-m", "solver", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
 
 
 def strict_json(text: str):
     """json.loads that refuses NaN/Infinity (not JSON)."""
+
     def refuse(name):
         raise ValueError(f"non-JSON constant {name}")
+
     return json.loads(text, parse_constant=refuse)
 
 
@@ -141,8 +149,18 @@ def test_cli_run_out_then_show(tmp_path):
 @pytest.fixture(scope="module")
 def end_to_end(tmp_path_factory):
     where = tmp_path_factory.mktemp("e2e")
-    out = cli("run", "cluster-impact", "--set", "particles.count=200", "--set", "duration=0.05",
-              "--json", "--out", "f.h5", cwd=where)
+    out = cli(
+        "run",
+        "cluster-impact",
+        "--set",
+        "particles.count=200",
+        "--set",
+        "duration=0.05",
+        "--json",
+        "--out",
+        "f.h5",
+        cwd=where,
+    )
     return out, where / "f.h5"
 
 
@@ -178,7 +196,7 @@ def _bad_inputs(tmp: Path):
         "unknown key": ("run", "head-on", "--set", "bogus=1"),
         "unknown table key": ("run", "head-on", "--set", "contact.bogus=1"),
         "bad value": ("run", "head-on", "--set", "contact.restitution=2"),
-        "bad type": ("run", "head-on", "--set", "duration=\"long\""),
+        "bad type": ("run", "head-on", "--set", 'duration="long"'),
         "missing scene file": ("run", "no-such-scene.toml"),
         "unknown preset": ("run", "no-such-preset"),
         "invalid toml": ("run", "bad.toml"),
@@ -193,9 +211,20 @@ def _bad_inputs(tmp: Path):
 
 
 BAD_CASES = [
-    "unknown key", "unknown table key", "bad value", "bad type", "missing scene file", "unknown preset",
-    "invalid toml", "malformed --set", "empty key", "overlapping positions", "missing result file",
-    "not hdf5", "unknown command", "missing argument",
+    "unknown key",
+    "unknown table key",
+    "bad value",
+    "bad type",
+    "missing scene file",
+    "unknown preset",
+    "invalid toml",
+    "malformed --set",
+    "empty key",
+    "overlapping positions",
+    "missing result file",
+    "not hdf5",
+    "unknown command",
+    "missing argument",
 ]
 
 
@@ -237,8 +266,18 @@ def failed_run(tmp_path_factory):
     # gyration: m = 2000 * 4/3 pi 0.05^3 = pi/3, omega = q B/m = 100 * 3/pi = 95.49 1/s;
     # dt = 0.0523: omega dt = 4.99, phi omega dt = 2.5 > 1, the fixed-point iteration cannot contract
     where = tmp_path_factory.mktemp("fail")
-    out = cli("run", "gyration", "--set", 'integrator.method="fixed-phi"', "--set", "integrator.dt0=0.0523",
-              "--out", "g.h5", "--json", cwd=where)
+    out = cli(
+        "run",
+        "gyration",
+        "--set",
+        'integrator.method="fixed-phi"',
+        "--set",
+        "integrator.dt0=0.0523",
+        "--out",
+        "g.h5",
+        "--json",
+        cwd=where,
+    )
     return out, where / "g.h5"
 
 

@@ -107,8 +107,14 @@ def test_lorentz_force_hand_case():
     assert f == pytest.approx((-4.0, 16.0, 0.0), rel=REL, abs=1e-12)
 
 
-@pytest.mark.parametrize("v, b", [((4.0, 5.0, 6.0), (7.0, 8.0, 9.0)), ((-1.0, 0.3, 2.0), (0.0, 0.0, 100.0)),
-                                  ((50.0, 0.0, 0.0), (0.0, 100.0, 0.0))])
+@pytest.mark.parametrize(
+    "v, b",
+    [
+        ((4.0, 5.0, 6.0), (7.0, 8.0, 9.0)),
+        ((-1.0, 0.3, 2.0), (0.0, 0.0, 100.0)),
+        ((50.0, 0.0, 0.0), (0.0, 100.0, 0.0)),
+    ],
+)
 def test_lorentz_magnetic_part_does_no_work(v, b):
     # E = 0: F = q v x B is perpendicular to v, F . v = 0 to round-off
     f = lorentz_force(-1.5, 0.0, 0.0, 0.0, *v, *b)
@@ -256,7 +262,8 @@ def test_load_carrying_impulse_both_branches():
     # P = 0.75 (3 + 0.06 + 1.5 - 0.0594) = 0.75 * 4.5006 = 3.37545 = paper impulse 0.75 (4.5 + 6e-4)
     assert load_carrying_impulse(3.0, 6.0, mu, e, dt, dtc) == pytest.approx(3.37545, rel=1e-12)
     assert load_carrying_impulse(3.0, 6.0, mu, e, dt, dtc) == pytest.approx(
-        paper_normal_impulse(3.0, 6.0, mu, e, dtc), rel=1e-12)
+        paper_normal_impulse(3.0, 6.0, mu, e, dtc), rel=1e-12
+    )
     # resting contact (c = 0): carries the push over the whole step, mu A dt = 0.75 * 0.06 = 0.045
     # (the paper's impulse would carry only mu A dtc = 4.5e-4)
     assert load_carrying_impulse(0.0, 6.0, mu, e, dt, dtc) == pytest.approx(0.045, rel=1e-12)

@@ -25,8 +25,15 @@ from sweep.store import Store
 @pytest.fixture(scope="module")
 def run():
     # 60 spheres hitting the wall, a snapshot every 10 steps
-    scene = solver.load_scene("cluster-impact", {"particles.count": 60, "particles.sphere_radius": 0.4,
-                                                 "duration": 0.04, "output.snapshot_every": 10})
+    scene = solver.load_scene(
+        "cluster-impact",
+        {
+            "particles.count": 60,
+            "particles.sphere_radius": 0.4,
+            "duration": 0.04,
+            "output.snapshot_every": 10,
+        },
+    )
     return solver.run(scene)
 
 
@@ -34,9 +41,18 @@ def _varying_frames():
     rng = np.random.default_rng(0)
     frames = []
     for k, n in enumerate([5, 3, 7]):
-        frames.append(pv.Frame(t=0.1 * k, positions=rng.normal(size=(n, 3)),
-                               arrays={"radius": rng.random(n), "velocity": rng.normal(size=(n, 3)),
-                                       "id": np.arange(n) + 10 * k, "deposited": np.arange(n) % 2 == 0}))
+        frames.append(
+            pv.Frame(
+                t=0.1 * k,
+                positions=rng.normal(size=(n, 3)),
+                arrays={
+                    "radius": rng.random(n),
+                    "velocity": rng.normal(size=(n, 3)),
+                    "id": np.arange(n) + 10 * k,
+                    "deposited": np.arange(n) % 2 == 0,
+                },
+            )
+        )
         frames[-1].arrays["deposited"] = frames[-1].arrays["deposited"].astype(np.uint8)
     return frames
 
@@ -135,13 +151,25 @@ def test_vtk_reads_both_formats_back(run, tmp_path):
 
 def test_export_of_a_run_file_and_a_sweep_point(run, tmp_path):
     write_result(run, tmp_path / "run.h5")
-    proc = subprocess.run([sys.executable, "-m", "sweep", "export", str(tmp_path / "run.h5"), "--out",
-                           str(tmp_path / "run.vtkhdf")], capture_output=True, text=True, env=ENV,
-                          timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sweep",
+            "export",
+            str(tmp_path / "run.h5"),
+            "--out",
+            str(tmp_path / "run.vtkhdf"),
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     with h5py.File(tmp_path / "run.vtkhdf", "r") as f:
         assert f["VTKHDF/Steps"].attrs["NSteps"] == _expected_frames(run)
-        assert np.array_equal(f["VTKHDF/Points"][-len(run.positions):], run.positions)
+        assert np.array_equal(f["VTKHDF/Points"][-len(run.positions) :], run.positions)
 
     sweep = parse_sweep(tomllib.loads(SMALL), SMALL)
     store = Store(tmp_path / "r.h5", sweep)
@@ -157,9 +185,21 @@ def test_export_of_a_run_file_and_a_sweep_point(run, tmp_path):
     assert int(piece.get("NumberOfPoints")) == 40
     pd = piece.find("PointData")
     assert np.array_equal(_xml_array(pd, "deposited"), (np.arange(40) >= 10).astype(int))
-    assert np.allclose(_xml_array(pd, "radius"), 0.05) and np.array_equal(_xml_array(pd, "id"),
-                                                                                 np.arange(40))
+    assert np.allclose(_xml_array(pd, "radius"), 0.05) and np.array_equal(_xml_array(pd, "id"), np.arange(40))
     assert pd.find("DataArray[@Name='velocity']") is None  # not stored for sweep points: not invented
-    proc = subprocess.run([sys.executable, "-m", "sweep", "export", str(tmp_path / "r.h5"), "--out",
-                           str(tmp_path / "x.vtkhdf")], capture_output=True, text=True, env=ENV, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sweep",
+            "export",
+            str(tmp_path / "r.h5"),
+            "--out",
+            str(tmp_path / "x.vtkhdf"),
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
+    )
     assert proc.returncode == 2 and "name the point" in proc.stderr

@@ -48,22 +48,38 @@ def test_reference_preset_values():
     s = load_scene("cluster-impact")
     p = s.particles
     assert (p.count, p.radius, p.sphere_radius, p.center, p.velocity) == (
-        1000, 0.05, 1.0, (4.0, 0.0, 0.0), (50.0, 0.0, 0.0))
+        1000,
+        0.05,
+        1.0,
+        (4.0, 0.0, 0.0),
+        (50.0, 0.0, 0.0),
+    )
     assert (p.density, p.charge) == (2000.0, 1.0)
     assert s.field.E_from_x == 5.0 and s.wall.x == 6.0 and s.wall.facing == -1
     nf = s.near_field
     assert (nf.alpha1, nf.beta1, nf.alpha2, nf.beta2) == (0.5, 1.0, 0.25, 2.0)
     c = s.contact
     assert (c.restitution, c.restitution_min, c.v_star, c.friction_static, c.friction_dynamic) == (
-        0.5, 0.2, 10.0, 0.2, 0.1)
+        0.5,
+        0.2,
+        10.0,
+        0.2,
+        0.1,
+    )
     g = s.integrator
     assert (g.phi, g.dt0, g.dt_max, g.tol, g.k_desired) == (0.5, 0.001, 0.0025, 0.001, 6)
 
 
 def test_round_trip_with_infinite_v_star_and_switched_off_tables():
     # the constant restitution law: v_star = inf must survive the TOML text
-    scene = load_scene("head-on", {"contact.v_star": math.inf, "contact.law": "constant",
-                                   "description": 'quote " and back\\slash, tab\there'})
+    scene = load_scene(
+        "head-on",
+        {
+            "contact.v_star": math.inf,
+            "contact.law": "constant",
+            "description": 'quote " and back\\slash, tab\there',
+        },
+    )
     assert scene.contact.v_star == math.inf
     again = scene_from_toml(scene.to_toml())
     assert again == scene
@@ -210,8 +226,9 @@ def test_overlapping_explicit_positions():
 
 def test_rsa_that_cannot_be_placed():
     # 2000 spheres of radius 0.2 have 2000 * 0.008 = 16 times the volume of the unit sphere
-    scene = load_scene("cluster-impact", {"particles.count": 2000, "particles.radius": 0.2,
-                                          "particles.max_attempts": 5000})
+    scene = load_scene(
+        "cluster-impact", {"particles.count": 2000, "particles.radius": 0.2, "particles.max_attempts": 5000}
+    )
     with pytest.raises(SceneError) as info:
         initial_state(scene)
     assert_one_line(info.value, "'particles.count'", "2000", "max_attempts")
@@ -229,8 +246,11 @@ def test_infinite_particle_values_are_refused(key):
 @pytest.fixture(scope="module")
 def packings():
     kw = dict(count=300, radius=0.05, sphere_radius=1.0, center=(4.0, 0.0, 0.0), max_attempts=1_000_000)
-    return (random_sequential_addition(seed=1, **kw), random_sequential_addition(seed=1, **kw),
-            random_sequential_addition(seed=2, **kw))
+    return (
+        random_sequential_addition(seed=1, **kw),
+        random_sequential_addition(seed=1, **kw),
+        random_sequential_addition(seed=2, **kw),
+    )
 
 
 def test_rsa_is_seeded(packings):

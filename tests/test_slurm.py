@@ -81,8 +81,10 @@ def slurm_problem() -> str | None:
     if _answers():
         return None
     if not IN_CI:
-        return ("no Slurm cluster answers (sinfo) and CI is not 'true'; start the local one with "
-                "'slurm/local-cluster.sh start --yes' (root) to run these tests")
+        return (
+            "no Slurm cluster answers (sinfo) and CI is not 'true'; start the local one with "
+            "'slurm/local-cluster.sh start --yes' (root) to run these tests"
+        )
     if os.geteuid() != 0:
         return "Slurm is not running and slurm/local-cluster.sh needs root to start it"
     if not (shutil.which("apt-get") or shutil.which("slurmctld") or Path("/usr/sbin/slurmctld").exists()):
@@ -161,8 +163,15 @@ def jobcomp(cluster: dict, job_id: str) -> list[str]:
         return []
     lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.startswith(f"JobId={job_id} ")]
     for ln in lines:
-        note("jobcomp: " + " ".join(t for t in ln.split() if t.split("=")[0] in (
-            "JobId", "Name", "JobState", "StartTime", "EndTime", "ExitCode", "TimeLimit")))
+        note(
+            "jobcomp: "
+            + " ".join(
+                t
+                for t in ln.split()
+                if t.split("=")[0]
+                in ("JobId", "Name", "JobState", "StartTime", "EndTime", "ExitCode", "TimeLimit")
+            )
+        )
     return lines
 
 
@@ -203,7 +212,7 @@ def sbatch_arguments(line: str) -> list[str]:
     escapes the next character, an unquoted # starts a comment, whitespace separates)."""
     assert line.startswith("#SBATCH ")
     args, cur, quoted, escaped, have = [], [], False, False, False
-    for ch in line[len("#SBATCH "):]:
+    for ch in line[len("#SBATCH ") :]:
         if escaped:
             cur.append(ch)
             escaped = False
@@ -244,9 +253,28 @@ def hostile_setup(tmp_path: Path) -> tuple[Path, Path]:
 def test_dry_run_is_safe_for_hostile_names(tmp_path, capsys, requeue):
     spec, out = hostile_setup(tmp_path)
     extra = ["--requeue"] if requeue else []
-    rc, script, err = render(capsys, [str(spec), "--out", str(out), "--job-name", HOSTILE_NAME,
-                                      "--nodes", "1", "--ntasks-per-node", "2", "--time", "00:10:00",
-                                      "--partition", "debug", "--account", "proj-1.a", *extra, "--dry-run"])
+    rc, script, err = render(
+        capsys,
+        [
+            str(spec),
+            "--out",
+            str(out),
+            "--job-name",
+            HOSTILE_NAME,
+            "--nodes",
+            "1",
+            "--ntasks-per-node",
+            "2",
+            "--time",
+            "00:10:00",
+            "--partition",
+            "debug",
+            "--account",
+            "proj-1.a",
+            *extra,
+            "--dry-run",
+        ],
+    )
     assert rc == 0, err
     path = tmp_path / "job.sh"
     path.write_text(script)
@@ -278,10 +306,16 @@ def test_dry_run_is_safe_for_hostile_names(tmp_path, capsys, requeue):
     (fake / "sbatch").write_text("#!/bin/bash\nexit 1\n")
     for f in fake.iterdir():
         f.chmod(0o755)
-    env = {**ENV, "PATH": f"{fake}{os.pathsep}{ENV['PATH']}", "SLURM_JOB_ID": "7", "SLURM_NTASKS": "2",
-           "SLURM_JOB_NODELIST": "localhost"}
-    run = subprocess.run(["bash", str(path)], capture_output=True, text=True, env=env, cwd=tmp_path,
-                         timeout=120)
+    env = {
+        **ENV,
+        "PATH": f"{fake}{os.pathsep}{ENV['PATH']}",
+        "SLURM_JOB_ID": "7",
+        "SLURM_NTASKS": "2",
+        "SLURM_JOB_NODELIST": "localhost",
+    }
+    run = subprocess.run(
+        ["bash", str(path)], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120
+    )
     assert run.returncode == 0, run.stdout + run.stderr
     argv = argv_file.read_text().split("\0")[:-1]
     assert argv[:6] == ["--mpi=pmi2", "--kill-on-bad-exit=1", PY, "-m", "sweep", "run"]
@@ -289,20 +323,23 @@ def test_dry_run_is_safe_for_hostile_names(tmp_path, capsys, requeue):
     assert not list(tmp_path.rglob("PWNED*"))
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--time", "1:00"], "HH:MM:SS"),
-    (["--time", "00:61:00"], "below 60"),
-    (["--time", "00:00:00"], "longer than zero"),
-    (["--time", "1-25:00:00"], "below 24"),
-    (["--nodes", "0"], "--nodes"),
-    (["--ntasks-per-node", "-2"], "--ntasks-per-node"),
-    (["--partition", "a b"], "--partition"),
-    (["--partition", "debug;rm"], "--partition"),
-    (["--account", "a/b"], "--account"),
-    (["--job-name", "a\nb"], "control characters"),
-    (["--job-name", "tab\there"], "control characters"),
-    (["--requeue", "--time", "00:01:00"], "at least 00:02:00"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--time", "1:00"], "HH:MM:SS"),
+        (["--time", "00:61:00"], "below 60"),
+        (["--time", "00:00:00"], "longer than zero"),
+        (["--time", "1-25:00:00"], "below 24"),
+        (["--nodes", "0"], "--nodes"),
+        (["--ntasks-per-node", "-2"], "--ntasks-per-node"),
+        (["--partition", "a b"], "--partition"),
+        (["--partition", "debug;rm"], "--partition"),
+        (["--account", "a/b"], "--account"),
+        (["--job-name", "a\nb"], "control characters"),
+        (["--job-name", "tab\there"], "control characters"),
+        (["--requeue", "--time", "00:01:00"], "at least 00:02:00"),
+    ],
+)
 def test_bad_values_are_refused(tmp_path, capsys, args, message):
     spec = tmp_path / "s.toml"
     spec.write_text(SMALL)
@@ -317,8 +354,9 @@ def test_bad_sweep_and_results_files_are_refused(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[sweep]\nbase = 'cluster-impact'\n[grid]\nE = []\n")
     unplaceable = tmp_path / "full.toml"
-    unplaceable.write_text(SMALL.replace('"particles.count" = 40',
-                                         '"particles.count" = 4000\n"particles.max_attempts" = 2000'))
+    unplaceable.write_text(
+        SMALL.replace('"particles.count" = 40', '"particles.count" = 4000\n"particles.max_attempts" = 2000')
+    )
     other = tmp_path / "other.h5"
     with h5py.File(other, "w") as f:
         f["x"] = 1
@@ -351,10 +389,18 @@ def test_stale_mpich_segments_are_the_unused_ones(tmp_path):
 
     for name in ("mpich_shm_dead_0", "mpich_shm_live_0", "other_0"):
         (tmp_path / name).write_bytes(b"\0" * 4096)
-    holder = subprocess.Popen([PY, "-c", "import mmap, sys, time; f = open(sys.argv[1], 'r+b'); "
-                               "m = mmap.mmap(f.fileno(), 4096); f.close(); print('up', flush=True); "
-                               "time.sleep(60)", str(tmp_path / "mpich_shm_live_0")], stdout=subprocess.PIPE,
-                              text=True)
+    holder = subprocess.Popen(
+        [
+            PY,
+            "-c",
+            "import mmap, sys, time; f = open(sys.argv[1], 'r+b'); "
+            "m = mmap.mmap(f.fileno(), 4096); f.close(); print('up', flush=True); "
+            "time.sleep(60)",
+            str(tmp_path / "mpich_shm_live_0"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "up"
         assert stale_mpich_segments(tmp_path) == [tmp_path / "mpich_shm_dead_0"]
@@ -370,8 +416,19 @@ def test_quick_sweep_job_completes(tmp_path, slurm, warm_kernels):
     spec = tmp_path / "small.toml"
     spec.write_text(SMALL)
     out = tmp_path / "results.h5"
-    job = submit([str(spec), "--out", str(out), "--ntasks-per-node", "2", "--time", "00:05:00",
-                  "--job-name", "quick sweep"])
+    job = submit(
+        [
+            str(spec),
+            "--out",
+            str(out),
+            "--ntasks-per-node",
+            "2",
+            "--time",
+            "00:05:00",
+            "--job-name",
+            "quick sweep",
+        ]
+    )
     seen = wait_gone(job, timeout=180)
     assert seen and seen[0].split()[0] == job
     log = log_of(out, job)
@@ -394,8 +451,17 @@ def test_plain_srun_is_refused_as_mislaunch(tmp_path, slurm, warm_kernels):
     out = tmp_path / "x.h5"
     log = tmp_path / "mislaunch.log"
     command = shlex.join(["srun", "-n", "2", PY, "-m", "sweep", "run", str(spec), "--out", str(out)])
-    proc = _run(["sbatch", "--parsable", "--ntasks=2", "--time=00:05:00", f"--output={log}",
-                 "--job-name=mislaunch", f"--wrap={command}"])
+    proc = _run(
+        [
+            "sbatch",
+            "--parsable",
+            "--ntasks=2",
+            "--time=00:05:00",
+            f"--output={log}",
+            "--job-name=mislaunch",
+            f"--wrap={command}",
+        ]
+    )
     assert proc.returncode == 0, proc.stderr
     job = proc.stdout.strip().split(";")[0]
     wait_gone(job, timeout=120)
@@ -443,8 +509,20 @@ def requeued(tmp_path_factory, slurm, warm_kernels):
     out = tmp / "requeue.h5"
     note(f"calibration: {per_point:.2f} s per point on one process; {2 * replicas} points")
     start = time.time()
-    job = submit([str(spec), "--out", str(out), "--ntasks-per-node", "2", "--time", "00:02:00", "--requeue",
-                  "--job-name", "requeue test"])
+    job = submit(
+        [
+            str(spec),
+            "--out",
+            str(out),
+            "--ntasks-per-node",
+            "2",
+            "--time",
+            "00:02:00",
+            "--requeue",
+            "--job-name",
+            "requeue test",
+        ]
+    )
     released = []
 
     def poll(line: str) -> None:
@@ -461,14 +539,25 @@ def requeued(tmp_path_factory, slurm, warm_kernels):
             time.sleep(2)
             upd = _run(["scontrol", "update", f"JobId={job}", "StartTime=now", "TimeLimit=00:06:00"])
             released.append(upd.returncode)
-            note(f"released the requeued job {job} (scontrol update StartTime=now TimeLimit=00:06:00: "
-                 f"exit {upd.returncode} {upd.stderr.strip()})")
+            note(
+                f"released the requeued job {job} (scontrol update StartTime=now TimeLimit=00:06:00: "
+                f"exit {upd.returncode} {upd.stderr.strip()})"
+            )
 
     seen = wait_gone(job, timeout=480, poll=poll)
     elapsed = time.time() - start
     note(f"requeue job {job} done in {elapsed:.0f} s")
-    return {"spec": spec, "out": out, "job": job, "seen": seen, "elapsed": elapsed, "released": released,
-            "points": 2 * replicas, "jobcomp": jobcomp(slurm, job), "log": log_of(out, job)}
+    return {
+        "spec": spec,
+        "out": out,
+        "job": job,
+        "seen": seen,
+        "elapsed": elapsed,
+        "released": released,
+        "points": 2 * replicas,
+        "jobcomp": jobcomp(slurm, job),
+        "log": log_of(out, job),
+    }
 
 
 def test_requeue_checkpoints_and_completes_on_the_second_run(requeued, slurm):
@@ -478,8 +567,9 @@ def test_requeue_checkpoints_and_completes_on_the_second_run(requeued, slurm):
     assert len(history) == requeued["points"] and history["point_id"].is_unique  # none lost, none twice
     assert (history["status"] == "done").all()
     info = runs(out)
-    note("runs: " + "; ".join(f"{r['outcome']} ({r.get('finished')} points, job {r['job_id']})"
-                              for r in info))
+    note(
+        "runs: " + "; ".join(f"{r['outcome']} ({r.get('finished')} points, job {r['job_id']})" for r in info)
+    )
     assert len(info) >= 2 and info[0]["outcome"] == "checkpointed" and info[-1]["outcome"] == "completed"
     assert all(r["job_id"] == job for r in info)  # the same job, requeued
     assert info[0]["finished"] > 0 and info[0]["left"] > 0
@@ -488,7 +578,7 @@ def test_requeue_checkpoints_and_completes_on_the_second_run(requeued, slurm):
     assert "requeueing" in log and "run 2:" in log and "sweep complete" in log
     assert requeued["released"] == [0]
     states = [line.split()[1] for line in requeued["seen"]]
-    assert "RUNNING" in states and "PENDING" in states[states.index("RUNNING"):]
+    assert "RUNNING" in states and "PENDING" in states[states.index("RUNNING") :]
     if slurm["jobcomp"] is not None:
         comp = requeued["jobcomp"]
         assert len(comp) >= 2 and "JobState=COMPLETED" in comp[-1]
@@ -499,8 +589,20 @@ def test_scancel_leaves_a_resumable_file(tmp_path, requeued, slurm):
     the cancelled job is not requeued, and a plain run resumes to the same numbers."""
     spec = slow_spec(tmp_path, 8)  # a subset of the requeue test's points (same ids)
     out = tmp_path / "cancel.h5"
-    job = submit([str(spec), "--out", str(out), "--ntasks-per-node", "2", "--time", "00:05:00", "--requeue",
-                  "--job-name", "cancel test"])
+    job = submit(
+        [
+            str(spec),
+            "--out",
+            str(out),
+            "--ntasks-per-node",
+            "2",
+            "--time",
+            "00:05:00",
+            "--requeue",
+            "--job-name",
+            "cancel test",
+        ]
+    )
     deadline = time.time() + 120
     while rows(out) < 4 and time.time() < deadline:
         time.sleep(0.5)
@@ -520,8 +622,26 @@ def test_scancel_leaves_a_resumable_file(tmp_path, requeued, slurm):
         assert "JobState=CANCELLED" in jobcomp(slurm, job)[-1]
     mpiexec = shutil.which("mpiexec", path=f"{Path(PY).parent}{os.pathsep}{ENV['PATH']}")
     assert mpiexec
-    again = _run(["timeout", "-k", "5", "300", mpiexec, "-n", "2", PY, "-m", "sweep", "run", str(spec),
-                  "--out", str(out), "--quiet"], timeout=320)
+    again = _run(
+        [
+            "timeout",
+            "-k",
+            "5",
+            "300",
+            mpiexec,
+            "-n",
+            "2",
+            PY,
+            "-m",
+            "sweep",
+            "run",
+            str(spec),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        timeout=320,
+    )
     assert again.returncode == 0, again.stderr
     history = sweep.load(out, history=True)
     assert len(history) == 16 and history["point_id"].is_unique

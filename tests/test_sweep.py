@@ -25,11 +25,12 @@ SEARCH = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}
 MPIEXEC = shutil.which("mpiexec", path=SEARCH)
 
 
-
 # points of a few tenths of a second, so a launch can be killed half-way
-SLOW = SMALL.replace('"particles.count" = 40', '"particles.count" = 120').replace(
-    '"particles.sphere_radius" = 0.4', '"particles.sphere_radius" = 0.55').replace(
-    'duration = 0.04', 'duration = 0.15')
+SLOW = (
+    SMALL.replace('"particles.count" = 40', '"particles.count" = 120')
+    .replace('"particles.sphere_radius" = 0.4', '"particles.sphere_radius" = 0.55')
+    .replace("duration = 0.04", "duration = 0.15")
+)
 
 
 def write(tmp_path: Path, text: str = SMALL, name: str = "sweep.toml") -> Path:
@@ -38,29 +39,42 @@ def write(tmp_path: Path, text: str = SMALL, name: str = "sweep.toml") -> Path:
     return path
 
 
-def launch(args: list[str], ranks: int = 2, timeout: int = 180, env: dict | None = None,
-           wait: bool = True):
+def launch(args: list[str], ranks: int = 2, timeout: int = 180, env: dict | None = None, wait: bool = True):
     cmd = ["timeout", "-k", "5", str(timeout)]
     if ranks:
         assert MPIEXEC, "mpiexec not found (install the mpich extra)"
         cmd += [MPIEXEC, "-n", str(ranks)]
     cmd += [sys.executable, "-m", "sweep", *args]
     if not wait:  # in its own process group, so the whole launch can be signalled
-        return subprocess.Popen(cmd, env=env or ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, start_new_session=True)
+        return subprocess.Popen(
+            cmd,
+            env=env or ENV,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
     return subprocess.run(cmd, env=env or ENV, capture_output=True, text=True, timeout=timeout + 10)
 
 
 def kill_job(proc: subprocess.Popen, sig: int) -> None:
     """Signal every process of a launch (hydra's proxies leave the process group)."""
     os.killpg(proc.pid, sig)
-    subprocess.run(["pkill", f"-{int(sig)}", "-f", "-e", "python -m sweep run .*sweep.toml"], check=False,
-                   capture_output=True)
+    subprocess.run(
+        ["pkill", f"-{int(sig)}", "-f", "-e", "python -m sweep run .*sweep.toml"],
+        check=False,
+        capture_output=True,
+    )
     if sig == signal.SIGKILL:
         proc.wait(timeout=30)
         deadline = time.time() + 30
-        while time.time() < deadline and subprocess.run(
-                ["pgrep", "-f", "python -m sweep run .*sweep.toml"], capture_output=True).returncode == 0:
+        while (
+            time.time() < deadline
+            and subprocess.run(
+                ["pgrep", "-f", "python -m sweep run .*sweep.toml"], capture_output=True
+            ).returncode
+            == 0
+        ):
             time.sleep(0.1)
 
 
@@ -128,25 +142,45 @@ def test_one_rank_and_two_ranks_give_identical_numbers(two_rank_run):
 
 def test_table_and_csv(two_rank_run):
     tmp, _, _ = two_rank_run
-    proc = subprocess.run([sys.executable, "-m", "sweep", "table", str(tmp / "r.h5"), "--csv"],
-                          capture_output=True, text=True, env=ENV, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sweep", "table", str(tmp / "r.h5"), "--csv"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
+    )
     assert proc.returncode == 0
     lines = proc.stdout.strip().splitlines()  # one row per grid point: mean and SE of each figure
     assert len(lines) == 7 and "fom_deposition_fraction_se" in lines[0] and "E_x" in lines[0]
-    proc = subprocess.run([sys.executable, "-m", "sweep", "table", str(tmp / "r.h5"), "--csv", "--replicas"],
-                          capture_output=True, text=True, env=ENV, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sweep", "table", str(tmp / "r.h5"), "--csv", "--replicas"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
+    )
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 13 and "fom_deposition_fraction" in lines[0] and "E_x" in lines[0]
-    proc = subprocess.run([sys.executable, "-m", "sweep", "table", str(tmp / "r.h5")],
-                          capture_output=True, text=True, env=ENV, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sweep", "table", str(tmp / "r.h5")],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
+    )
     assert proc.returncode == 0 and "12 done" in proc.stdout and "±" in proc.stdout
     assert max(len(line) for line in proc.stdout.splitlines()) <= 100
 
 
 def test_plot_writes_charts(two_rank_run, tmp_path):
     tmp, _, _ = two_rank_run
-    proc = subprocess.run([sys.executable, "-m", "sweep", "plot", str(tmp / "r.h5"), "--out",
-                           str(tmp_path)], capture_output=True, text=True, env=ENV, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sweep", "plot", str(tmp / "r.h5"), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     for name in ("figures_of_merit.png", "deposits.png"):
         assert (tmp_path / name).stat().st_size > 10_000
@@ -199,7 +233,7 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path, slow_reference):
 
 
 def test_failing_point_is_recorded_and_the_rest_complete(tmp_path):
-    grid = '[grid]\nE = [0, 1000, 10000]\nrestitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]'
+    grid = "[grid]\nE = [0, 1000, 10000]\nrestitution = [0.8, {e0 = 0.5, e_min = 0.2, v_star = 10}]"
     # the middle point cannot take a step: its first one is already below dt_min
     text = SMALL.replace(
         grid,
@@ -256,8 +290,9 @@ def test_concurrent_writer_is_refused(tmp_path, file_locking):
     out = tmp_path / "c.h5"
     holder = subprocess.Popen(["sleep", "60"])
     try:
-        (tmp_path / "c.h5.lock").write_text(json.dumps({"host": os.uname().nodename, "pid": holder.pid,
-                                                        "job_id": "", "time": time.time()}))
+        (tmp_path / "c.h5.lock").write_text(
+            json.dumps({"host": os.uname().nodename, "pid": holder.pid, "job_id": "", "time": time.time()})
+        )
         env = {**ENV, "HDF5_USE_FILE_LOCKING": file_locking}
         proc = launch(["run", str(spec), "--out", str(out)], ranks=0, env=env)
         assert proc.returncode == 2 and "in use" in proc.stderr and str(holder.pid) in proc.stderr
@@ -266,8 +301,9 @@ def test_concurrent_writer_is_refused(tmp_path, file_locking):
         holder.kill()
         holder.wait()
     # the holder is gone: its lock is stale and is taken over
-    proc = launch(["run", str(spec), "--out", str(out)], ranks=0,
-                  env={**ENV, "HDF5_USE_FILE_LOCKING": file_locking})
+    proc = launch(
+        ["run", str(spec), "--out", str(out)], ranks=0, env={**ENV, "HDF5_USE_FILE_LOCKING": file_locking}
+    )
     assert proc.returncode == 0, proc.stderr
     assert not (tmp_path / "c.h5.lock").exists()
 
@@ -280,8 +316,9 @@ def test_two_live_sweeps_on_one_file(tmp_path):
         deadline = time.time() + 60
         while not (tmp_path / "live.h5.lock").exists() and time.time() < deadline:
             time.sleep(0.1)
-        second = launch(["run", str(spec), "--out", str(out)], ranks=0,
-                        env={**ENV, "HDF5_USE_FILE_LOCKING": "FALSE"})
+        second = launch(
+            ["run", str(spec), "--out", str(out)], ranks=0, env={**ENV, "HDF5_USE_FILE_LOCKING": "FALSE"}
+        )
         assert second.returncode == 2 and "in use" in second.stderr
     finally:
         first.terminate()
@@ -317,26 +354,37 @@ def test_sigterm_checkpoints_and_the_rerun_completes(tmp_path, slow_reference):
 # ---------------------------------------------------------------- invalid sweep files
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[sweep]\nbase = 'cluster-impact'\n[grid]\nE = []\n", "non-empty list"),
-    ("[sweep]\nbase = 'cluster-impact'\n[grid]\n", "at least one axis"),
-    ("[sweep]\nbase = 'cluster-impact'\n[grid]\nfoo = [1]\n", "unknown axis"),
-    ("[sweep]\nbase = 'cluster-impact'\n[grid]\n'contact.restitution' = [2.0]\n", "contact.restitution"),
-    ("[sweep]\nbase = 'cluster-impact'\n[grid]\nE = ['big']\n", "grid.E"),
-    ("[sweep]\nbase = 'cluster-impact'\n[grid]\nrestitution = [1.5]\n", "grid.restitution"),
-    ("[sweep]\nbase = 'cluster-impact'\nreplicas = 0\n[grid]\nE = [1]\n", "sweep.replicas"),
-    ("[sweep]\nbase = 'no-such-scene'\n[grid]\nE = [1]\n", "sweep.base"),
-    ("[sweep]\nbase = 'cluster-impact'\n[overrides]\n'contact.friction_dynamic' = 0.9\n[grid]\nE = [1]\n",
-     "friction_dynamic"),
-    ("[sweep]\nbase = 'cluster-impact'\nbogus = 1\n[grid]\nE = [1]\n", "sweep.bogus"),
-    ("[sweep]\nbase = 'cluster-impact'\n[nonsense]\n", "unknown table"),
-    ("[sweep]\nbase = 'cluster-impact'\n", "exactly one of [grid]"),
-    ("[sweep\n", "invalid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[sweep]\nbase = 'cluster-impact'\n[grid]\nE = []\n", "non-empty list"),
+        ("[sweep]\nbase = 'cluster-impact'\n[grid]\n", "at least one axis"),
+        ("[sweep]\nbase = 'cluster-impact'\n[grid]\nfoo = [1]\n", "unknown axis"),
+        ("[sweep]\nbase = 'cluster-impact'\n[grid]\n'contact.restitution' = [2.0]\n", "contact.restitution"),
+        ("[sweep]\nbase = 'cluster-impact'\n[grid]\nE = ['big']\n", "grid.E"),
+        ("[sweep]\nbase = 'cluster-impact'\n[grid]\nrestitution = [1.5]\n", "grid.restitution"),
+        ("[sweep]\nbase = 'cluster-impact'\nreplicas = 0\n[grid]\nE = [1]\n", "sweep.replicas"),
+        ("[sweep]\nbase = 'no-such-scene'\n[grid]\nE = [1]\n", "sweep.base"),
+        (
+            "[sweep]\nbase = 'cluster-impact'\n[overrides]\n'contact.friction_dynamic' = 0.9\n"
+            "[grid]\nE = [1]\n",
+            "friction_dynamic",
+        ),
+        ("[sweep]\nbase = 'cluster-impact'\nbogus = 1\n[grid]\nE = [1]\n", "sweep.bogus"),
+        ("[sweep]\nbase = 'cluster-impact'\n[nonsense]\n", "unknown table"),
+        ("[sweep]\nbase = 'cluster-impact'\n", "exactly one of [grid]"),
+        ("[sweep\n", "invalid TOML"),
+    ],
+)
 def test_invalid_sweep_files_are_refused(tmp_path, text, message):
     spec = write(tmp_path, text)
-    proc = subprocess.run([sys.executable, "-m", "sweep", "run", str(spec), "--out", str(tmp_path / "x.h5")],
-                          capture_output=True, text=True, env=ENV, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sweep", "run", str(spec), "--out", str(tmp_path / "x.h5")],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert message in proc.stderr and proc.stderr.startswith("error:")
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
@@ -344,8 +392,9 @@ def test_invalid_sweep_files_are_refused(tmp_path, text, message):
 
 
 def test_unplaceable_base_scene_is_refused_before_running(tmp_path):
-    text = SMALL.replace('"particles.count" = 40',
-                         '"particles.count" = 4000\n"particles.max_attempts" = 2000')
+    text = SMALL.replace(
+        '"particles.count" = 40', '"particles.count" = 4000\n"particles.max_attempts" = 2000'
+    )
     spec = write(tmp_path, text)
     proc = launch(["run", str(spec), "--out", str(tmp_path / "x.h5")], ranks=0)
     assert proc.returncode == 2 and "random sequential addition" in proc.stderr
@@ -354,16 +403,20 @@ def test_unplaceable_base_scene_is_refused_before_running(tmp_path):
 
 def test_point_ids_are_stable_and_depend_on_the_resolved_scene(tmp_path):
     a = load_sweep(write(tmp_path, SMALL, "a.toml"))
-    b = load_sweep(write(tmp_path, SMALL.replace('replicas = 2', 'replicas = 3'), "b.toml"))
+    b = load_sweep(write(tmp_path, SMALL.replace("replicas = 2", "replicas = 3"), "b.toml"))
     assert [p.id for p in a.points] == [p.id for p in b.points if p.replica < 2]
-    c = load_sweep(write(tmp_path, SMALL.replace('duration = 0.04', 'duration = 0.05'), "c.toml"))
+    c = load_sweep(write(tmp_path, SMALL.replace("duration = 0.04", "duration = 0.05"), "c.toml"))
     assert not {p.id for p in a.points} & {p.id for p in c.points}
     assert a.fingerprint != b.fingerprint
 
 
 def test_field_axes_as_magnitudes_or_vectors():
-    s = parse_sweep({"sweep": {"base": "cluster-impact", "B_direction": [0, 0, 2]},
-                     "grid": {"E": [5, [0, 3, 0]], "B": [4]}})
+    s = parse_sweep(
+        {
+            "sweep": {"base": "cluster-impact", "B_direction": [0, 0, 2]},
+            "grid": {"E": [5, [0, 3, 0]], "B": [4]},
+        }
+    )
     assert s.points[0].overrides["field.E"] == [5.0, 0.0, 0.0]
     assert s.points[1].overrides["field.E"] == [0.0, 3.0, 0.0]
     assert s.points[0].overrides["field.B"] == [0.0, 0.0, 4.0]

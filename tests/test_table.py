@@ -26,7 +26,7 @@ def _row(point, k: int) -> dict:
     # replica 0 and 1 of each grid point: 0.5 and 0.7 -> mean 0.6, SE 0.1
     row["fom_deposition_fraction"] = 0.5 + 0.2 * point.replica
     row["fom_count"], row["fom_removed"], row["dep_count"] = 38.0, 2.0, 30.0 + 2 * point.replica
-    row["fom_mean_x"] = 5.9 - 0.02 * point.replica   # wall at x = 6 facing -x: thickness 0.1, 0.12
+    row["fom_mean_x"] = 5.9 - 0.02 * point.replica  # wall at x = 6 facing -x: thickness 0.1, 0.12
     row["dep_mean_x"] = 5.95
     row["fom_std_x"], row["fom_mean_d"], row["fom_d_tar"] = 0.05, 0.3 + 0.01 * k, 2.0
     row["t_end"], row["wall_time_s"] = 0.04, 0.01
@@ -44,8 +44,14 @@ def results(tmp_path_factory):
 
 
 def sweep_table(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "sweep", "table", *map(str, args)], capture_output=True,
-                          text=True, env=ENV, timeout=60, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "sweep", "table", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
+        **kw,
+    )
 
 
 def test_grouped_view_fits_100_columns_with_units_and_mean_se(results):
@@ -86,8 +92,12 @@ def test_cli_bad_column_and_closed_pipe(results):
     assert proc.returncode == 2 and "nonsense" in proc.stderr and "Traceback" not in proc.stderr
     # the reader is gone before the table is written (``sweep table --csv | head`` after head
     # has exited): no BrokenPipeError traceback, a quiet exit
-    p = subprocess.Popen([sys.executable, "-m", "sweep", "table", str(results), "--csv", "--all"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "sweep", "table", str(results), "--csv", "--all"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=ENV,
+    )
     p.stdout.close()
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 0 and "Traceback" not in err and "BrokenPipe" not in err, err
