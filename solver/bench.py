@@ -128,7 +128,8 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
     """ns per particle per sub-step of the soft contacts on a loaded deposit.
 
     A block of side^3 spheres (a = 0.05 m) on a simple cubic lattice, overlapping their
-    neighbours and the wall by 0.2 % of a radius and pressed on the wall by q E = 10^4 N:
+    neighbours and the wall by 1e-5 of a radius (the order of their static loads, q E per
+    layer over k_n, so the block stays together) and pressed on the wall by q E = 10^4 N:
     six contacts per interior particle (the issue asks for about 6), at the stiffness of
     1 % overlap at 50 m/s and its sub-step (t_c / 40). Median of ``repeats`` timings of
     200 sub-steps each.
@@ -140,9 +141,12 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
     from solver.state import initial_state
 
     a = 0.05
-    gap = 2 * a * (1 - 0.002)
+    squeeze = 1e-5
+    gap = 2 * a * (1 - squeeze)
     grid = np.arange(side) * gap
-    x, y, z = np.meshgrid(6.0 - a * (1 - 0.002) - grid, grid - grid.mean(), grid - grid.mean(), indexing="ij")
+    x, y, z = np.meshgrid(
+        6.0 - a * (1 - squeeze) - grid, grid - grid.mean(), grid - grid.mean(), indexing="ij"
+    )
     n = side**3
     scene = solver.load_scene(
         "cluster-impact",
