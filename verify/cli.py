@@ -32,7 +32,11 @@ def _parser() -> argparse.ArgumentParser:
         "report", help="run the cases and studies and write DIR/index.html, report.md, results.json"
     )
     r.add_argument("--out", required=True, type=Path, help="output folder (created if missing)")
-    r.add_argument("--quick", action="store_true", help="the CI-sized report (5-10 minutes on 2 cores, mostly the quick reference study)")
+    r.add_argument(
+        "--quick",
+        action="store_true",
+        help="the CI-sized report (5-10 minutes on 2 cores, mostly its reference study)",
+    )
     from .cases import NAMES
 
     r.add_argument(
