@@ -79,9 +79,14 @@ def test_input_script_freezes_rotation_clips_and_puts_the_field_in_a_region():
     assert s.steps == round(0.1 / s.dt)
 
 
-@pytest.mark.parametrize("key, value, message", [("near_field.alpha1", 0.5, "near field"),
-                                                 ("contact.law", "velocity", "constant restitution"),
-                                                 ("contact.friction_static", 0.3, "mu_s = mu_d")])
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("near_field.alpha1", 0.5, "near field"),
+        ("contact.law", "velocity", "constant restitution"),
+        ("contact.friction_static", 0.3, "mu_s = mu_d"),
+    ],
+)
 def test_setup_refuses_what_liggghts_cannot_compare(key, value, message):
     with pytest.raises(ValueError, match=message):
         case.liggghts_setup(scene("cluster-impact", {**case.soft_settings(0.5, True), key: value}))
@@ -139,8 +144,17 @@ def test_hooke_and_hooke_stiffness_give_the_same_impact():
 @needs_liggghts
 def test_resting_sphere_overlaps_the_wall_by_the_load_over_k_n():
     mat = lg.hooke_materials(K, soft.damping_ratio(0.5), A, MASS, 0.2)
-    s = lg.Setup(np.array([[6.0 - A, 0, 0]]), np.zeros((1, 3)), A, 2000.0, mat, T_C / 20, 4000,
-                 force=(1000.0, 0.0, 0.0), x_from=5.0)
+    s = lg.Setup(
+        np.array([[6.0 - A, 0, 0]]),
+        np.zeros((1, 3)),
+        A,
+        2000.0,
+        mat,
+        T_C / 20,
+        4000,
+        force=(1000.0, 0.0, 0.0),
+        x_from=5.0,
+    )
     x = lg.run(s).positions[0, 0]
     assert (x - (6.0 - A)) == pytest.approx(1000.0 / K, rel=1e-6)
 
