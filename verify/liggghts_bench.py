@@ -59,7 +59,7 @@ the step they cross; they are far from the rest by then).
 
 **Speed** (:func:`ns_per_particle_step`): a deposit settled on the wall by the field, then
 timed, with and without subnormals flushed to zero (FTZ/DAZ set in MXCSR by a tiny
-LD_PRELOADed library compiled with ``cc``; NOTES.md: a deposit at rest made LIGGGHTS 4.6x
+LD_PRELOADed library compiled with ``cc``; measured here: a deposit at rest made LIGGGHTS 4.6x
 slower through subnormal velocities and shear histories).
 """
 
@@ -543,7 +543,7 @@ def ns_per_particle_step(
 
     After ``settle`` s at the step dt (s) the deposit is at rest; then ``steps`` more steps are
     timed by LIGGGHTS's own "Loop time" of that run (start-up and settling excluded). Mind
-    subnormals (NOTES.md): ``flush_subnormals`` None measures both, as is and with FTZ/DAZ set
+    subnormals (measured: 4.6x slower): ``flush_subnormals`` None measures both, as is and with FTZ/DAZ set
     in MXCSR by an LD_PRELOADed library (skipped where there is no C compiler: see "note");
     True only the latter, False only the former.
 
