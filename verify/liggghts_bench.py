@@ -40,9 +40,10 @@ on ...``; before it LIGGGHTS stops with "wrong keyword order").
 **Where the codes still differ.** Tangential (``src/tangential_model_history.h``):
 LIGGGHTS limits only the spring part k_t xi to mu |F_n| and adds the dashpot -gamma_t v_t,
 unlimited, whenever the spring part is within the limit, as in every contact's first step;
-ours limits spring and dashpot together. With c_t = c_n a sphere sliding on the wall at
-5 m/s gets -38 kN in LIGGGHTS's first step instead of -200 N and slides 3.6 % short, and
-the cluster's deposit spreads a third to 40 % less (mean d); with c_t = 0
+ours limits spring and dashpot together. With c_t = c_n (k_n of 5 % overlap at 50 m/s) a
+sphere sliding on the wall at 5 m/s gets -38 kN in LIGGGHTS's first step instead of -200 N
+and slides 1.4 to 3.6 % short (dt 2e-6 to 5e-6 s), and the cluster's deposit spreads a
+third to 40 % less (mean d, 200 spheres at 0.1 s); with c_t = 0
 (``tangential_damping off``) both are the same Cundall-Strack spring with a Coulomb cut
 (LIGGGHTS projects xi on the tangent plane, ours also keeps its length), so the comparison
 uses c_t = 0. LIGGGHTS has one friction coefficient: compare with mu_s = mu_d. Stepping:
