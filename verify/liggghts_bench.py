@@ -60,8 +60,10 @@ the step they cross; they are far from the rest by then).
 
 **Speed** (:func:`ns_per_particle_step`): a deposit settled on the wall by the field, then
 timed, with and without subnormals flushed to zero (FTZ/DAZ set in MXCSR by a tiny
-LD_PRELOADed library compiled with ``cc``; measured here: a deposit at rest made LIGGGHTS 4.6x
-slower through subnormal velocities and shear histories).
+LD_PRELOADed library compiled with ``cc``): as a deposit comes to rest, decaying velocities
+and shear histories become subnormal floats. Measured here (idle 2-core Xeon, 1000 spheres,
+one core): settled deposits at 1 % and 5 % overlap ran 1.3x and 1.5x slower than with
+FTZ/DAZ (a Hertz deposit had shown 4.6x), the 10 % one no slower after 0.3 s.
 """
 
 from __future__ import annotations
@@ -544,7 +546,7 @@ def ns_per_particle_step(
 
     After ``settle`` s at the step dt (s) the deposit is at rest; then ``steps`` more steps are
     timed by LIGGGHTS's own "Loop time" of that run (start-up and settling excluded). Mind
-    subnormals (measured: 4.6x slower): ``flush_subnormals`` None measures both, as is and with FTZ/DAZ set
+    subnormals (see the module docstring): ``flush_subnormals`` None measures both, as is and with FTZ/DAZ set
     in MXCSR by an LD_PRELOADed library (skipped where there is no C compiler: see "note");
     True only the latter, False only the former.
 
