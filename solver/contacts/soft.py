@@ -22,6 +22,7 @@ the sub-step is capped so that no particle moves more than 2.5 % of the skin in 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -170,14 +171,13 @@ class SoftContacts:
         w = self.wall
         return (w is not None, w.x if w is not None else 0.0, float(w.facing) if w is not None else -1.0)
 
-    def _forces(self, state: State, h: float) -> None:
+    def _contact_args(self) -> tuple:
+        """The arguments the force kernel and the sub-step kernel share, in their order:
+        the pair and wall contact lists with their histories, the stiffnesses, the damping
+        and the friction law."""
         rest = self.restitution
         on, wx, facing = self._wall_args()
-        ks.contact_forces(
-            state.R,
-            state.V,
-            state.radius,
-            state.mass,
+        return (
             self.pi,
             self.pj,
             self.p_active,
@@ -204,6 +204,15 @@ class SoftContacts:
             self.e_high,
             self.law.friction_static,
             self.law.friction_dynamic,
+        )
+
+    def _forces(self, state: State, h: float) -> None:
+        ks.contact_forces(
+            state.R,
+            state.V,
+            state.radius,
+            state.mass,
+            *self._contact_args(),
             h,
             self.Fc,
             np.zeros(0, np.int64),
@@ -238,8 +247,6 @@ class SoftContacts:
         t0 = time.perf_counter()
         stored_before = self.stored_energy(state)
         n, h = self.substep_for(state, dt)
-        rest = self.restitution
-        on, wx, facing = self._wall_args()
         ex, ey, ez = self.E
         bx, by, bz = self.B
         electric_on = any(self.E)
@@ -272,32 +279,7 @@ class SoftContacts:
                 by,
                 bz,
                 rotate,
-                self.pi,
-                self.pj,
-                self.p_active,
-                self.p_damping,
-                self.p_xi,
-                self.p_sliding,
-                on,
-                wx,
-                facing,
-                self.w_active,
-                self.w_damping,
-                self.w_xi,
-                self.w_sliding,
-                self.k_n,
-                self.k_t,
-                self.k_n,
-                self.k_t,
-                self.law.tangential_damping,
-                rest.e0,
-                rest.e_min,
-                rest.v_star,
-                self.zeta_table,
-                self.e_low,
-                self.e_high,
-                self.law.friction_static,
-                self.law.friction_dynamic,
+                *self._contact_args(),
                 self.R_build,
                 0.45 * self.skin,
                 self.Fc,
@@ -312,33 +294,11 @@ class SoftContacts:
             done += step
             if done < n:
                 self.solve_seconds += time.perf_counter() - t0
-                moved = State(
-                    R=R,
-                    V=V,
-                    radius=state.radius,
-                    mass=state.mass,
-                    inv_mass=state.inv_mass,
-                    charge=state.charge,
-                    ids=state.ids,
-                    spring_i=state.spring_i,
-                    spring_j=state.spring_j,
-                    spring_rest=state.spring_rest,
-                )
+                moved = dataclasses.replace(state, R=R, V=V)
                 self.rebuild(moved)
                 t0 = time.perf_counter()
         self.substeps_done += n
-        moved = State(
-            R=R,
-            V=V,
-            radius=state.radius,
-            mass=state.mass,
-            inv_mass=state.inv_mass,
-            charge=state.charge,
-            ids=state.ids,
-            spring_i=state.spring_i,
-            spring_j=state.spring_j,
-            spring_rest=state.spring_rest,
-        )
+        moved = dataclasses.replace(state, R=R, V=V)
         work = float(self.stats[0] - work_before) + self.stored_energy(moved) - stored_before
         self.solve_seconds += time.perf_counter() - t0
         return work
