@@ -42,8 +42,10 @@ def run(quick: bool = True, overrides: dict | None = None, cache: Path | None = 
     for f in out["fields"]:
         label = f"E={f['E']:g}" + (f", B={f['B']:g}" if f["B"] else "")
         r = f["reference"]
-        last = r["tried"][-1]
-        for key, what in (("substep_halved", "half the sub-step"), ("stiffness_4x", "4x the stiffness")):
+        # the convergence pair is run where the stiffness is searched (ref.CONVERGENCE_FIELDS)
+        last = r["tried"][-1] if r["tried"] else None
+        pair = (("substep_halved", "half the sub-step"), ("stiffness_4x", "4x the stiffness"))
+        for key, what in pair if last else ():
             cr.rows.append(
                 row(
                     f"cluster-impact {label}: soft reference (max_overlap {r['max_overlap']:g}) "

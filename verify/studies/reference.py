@@ -127,10 +127,19 @@ def _scene_hash(scene: solver.Scene) -> str:
     return hashlib.sha256(scene.to_toml().encode()).hexdigest()[:16]
 
 
-def _run_one(scene_toml: str) -> tuple[list[float], float, str]:
-    """One member of an ensemble (a top-level function, so a process pool can run it)."""
+def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
+    """One member of an ensemble (a top-level function, so a process pool can run it);
+    ``job`` is (scene TOML, member file or None). A member file written by the same code
+    (source fingerprint) is read instead of running, so an interrupted study resumes run by
+    run."""
     import warnings
 
+    scene_toml, member = job
+    fingerprint = source_fingerprint()
+    if member is not None and Path(member).is_file():
+        stored = json.loads(Path(member).read_text())
+        if stored.get("source_fingerprint") == fingerprint:
+            return stored["values"], stored["cpu_seconds"], stored["status"]
     scene = solver.scene_from_toml(scene_toml)
     t0 = time.process_time()
     with warnings.catch_warnings():
@@ -138,6 +147,10 @@ def _run_one(scene_toml: str) -> tuple[list[float], float, str]:
         res = solver.run(scene)
     seconds = time.process_time() - t0
     values = figures(res) if res.status == "done" else [math.nan] * len(FIGURE_NAMES)
+    if member is not None:
+        Path(member).parent.mkdir(parents=True, exist_ok=True)
+        record = {"values": values, "cpu_seconds": seconds, "status": res.status}
+        Path(member).write_text(json.dumps({**record, "source_fingerprint": fingerprint}, default=float))
     return values, seconds, res.status
 
 
@@ -158,14 +171,18 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
             if stored.get("source_fingerprint") == fingerprint:
                 stored["reused"] = True
                 return stored
-    texts = [scene.to_toml() for scene in scenes]
+    members_dir = Path(cache) / "members" if cache is not None else None
+    jobs = [
+        (scene.to_toml(), str(members_dir / f"{_scene_hash(scene)}.json") if members_dir else None)
+        for scene in scenes
+    ]
     if WORKERS > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(WORKERS) as pool:
-            members = list(pool.map(_run_one, texts))
+            members = list(pool.map(_run_one, jobs))
     else:
-        members = [_run_one(text) for text in texts]
+        members = [_run_one(job) for job in jobs]
     values = [m[0] for m in members]
     seconds = [m[1] for m in members]
     statuses = [m[2] for m in members]
@@ -254,10 +271,11 @@ def reference(base: dict, cache: Path | None, log=None) -> dict:
                 "tried": tried,
             }
         m /= 2
+    # never converged: the stiffest, finest ensemble run stands in, marked so
     return {
         "converged": False,
-        "max_overlap": m * 2,
-        "substep_fraction": SUBSTEP,
+        "max_overlap": m,
+        "substep_fraction": SUBSTEP / 2,
         "ensemble": c,
         "tried": tried,
     }
@@ -269,9 +287,18 @@ def fields(quick) -> list[tuple[float, float]]:
     return [(0.0, 0.0), (10.0, 0.0), (100.0, 0.0), (1000.0, 0.0), (1.0e4, 0.0), (1.0e4, 100.0)]
 
 
+#: where the stiffness and the sub-step are searched (the strongest plain fields: the
+#: largest impact speeds and loads); the other fields use the stiffest stiffness found there
+CONVERGENCE_FIELDS = ((1000.0, 0.0), (1.0e4, 0.0))
+
+
 def study(quick=True, cache: Path | None = None, log=print, only_fields=None) -> dict:
     """Reference per field, every setting's score and cost, and the cheapest accurate one.
-    ``quick``: True ("quick"), False ("full") or a size name of :data:`SIZES`."""
+    ``quick``: True ("quick"), False ("full") or a size name of :data:`SIZES`.
+
+    The convergence pair (sub-step halved; stiffness quadrupled) is run at
+    :data:`CONVERGENCE_FIELDS`; the reference at every field is the soft ensemble at the
+    stiffest of the stiffnesses that converged there."""
     size = ("quick" if quick else "full") if isinstance(quick, bool) else quick
     out: dict = {
         "quick": size == "quick",
@@ -287,10 +314,29 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
         },
     }
     labels = settings(quick)
+    searched = {}
+    for E, B in CONVERGENCE_FIELDS:
+        log(f"  cluster-impact convergence at E = {E:g}, B = {B:g} ({size})")
+        searched[(E, B)] = reference(base_overrides(size, E, B), cache, log)
+    stiffest = min(searched.values(), key=lambda r: (r["max_overlap"], r["substep_fraction"]))
+    m, substep = stiffest["max_overlap"], stiffest["substep_fraction"]
+    converged = all(r["converged"] for r in searched.values())
+    out["reference_max_overlap"] = m
+    out["reference_substep_fraction"] = substep
+    out["reference_converged"] = converged
     for E, B in only_fields or fields(size):
         log(f"  cluster-impact reference at E = {E:g}, B = {B:g} ({size})")
         base = base_overrides(size, E, B)
-        ref = reference(base, cache, log)
+        found = searched.get((E, B))
+        ens = ensemble({**base, **soft(m, substep)}, cache=cache, log=log)
+        ref = {
+            "converged": found["converged"] if found else converged,
+            "max_overlap": m,
+            "substep_fraction": substep,
+            "ensemble": ens,
+            "tried": found["tried"] if found else [],
+            "searched_here": found is not None,
+        }
         row = {
             "E": E,
             "B": B,
@@ -298,7 +344,6 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
             "reference_ensemble": ref["ensemble"],
             "settings": {},
         }
-        m = ref["max_overlap"]
         for label, over in labels.items():
             if over == "softer4":
                 over = soft(4 * m, SUBSTEP)
@@ -323,7 +368,7 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
             "completed": ref["ensemble"]["completed"],
             "cpu_seconds_per_run": ref["ensemble"]["cpu_seconds_per_run"],
             "per_figure": {},
-            "overrides": soft(m, SUBSTEP),
+            "overrides": soft(m, substep),
             "reused": ref["ensemble"]["reused"],
         }
         out["fields"].append(row)
