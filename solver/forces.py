@@ -46,13 +46,22 @@ class ForceModel:
         self.velocity_dependent = "magnetic" in self.names
         self._pair: Force | None = None
         self._terms: list[Force] = []
+        built = {}
         for term in on:
-            force = term.build(self.scene, state)
+            force = built[term.name] = term.build(self.scene, state)
             if term.name == "near_field":
                 self._pair = force  # timed on its own: the kernel the benchmarks quote
             else:
                 self._terms.append(force)
-        self._energies = [(t.ledger, t.energy) for t in active_terms(self.scene) if t.energy is not None]
+        #: what the near-field sum ran as (method, theta, measured error; solver/near_field.py)
+        self.near_field_info = dict(getattr(self._pair, "info", {})) if self._pair is not None else {}
+        self._energies = []
+        for t in active_terms(self.scene):
+            own = getattr(built.get(t.name), "energy", None)
+            if own is not None:
+                self._energies.append((t.ledger, lambda scene, st, own=own: own(st)))
+            elif t.energy is not None:
+                self._energies.append((t.ledger, t.energy))
 
     def field_mask(self, R: np.ndarray, mask: np.ndarray) -> None:
         """Mark the particles inside the E region (all of them when there is no edge)."""
@@ -70,6 +79,14 @@ class ForceModel:
             self.kernel_seconds += time.perf_counter() - t0
         for force in self._terms:
             force(R, V, mask, F)
+
+    def describe(self, state: State) -> dict:
+        """The near field's record, with the tree's error measured again at ``state``
+        (``final_error_median`` ...): a run reports both ends."""
+        if self._pair is not None and hasattr(self._pair, "measure"):
+            self._pair.measure(state.R, "final_")
+            self.near_field_info = dict(self._pair.info)
+        return self.near_field_info
 
     def energies(self, state: State) -> dict[str, float]:
         """Potential energies (J) of the switched-on terms by ledger column [docs/model.md §9]."""

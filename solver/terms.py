@@ -3,8 +3,9 @@ names, the smooth force sum and the energy ledger.
 
 Each :class:`Term` says when a scene switches it on (``enabled``), how to build its
 force for a particle set (``build``: a function ``force(R, V, mask, F)`` that ADDS the
-term's force (3, N) in N into F), its stored energy (``energy``, J) and the ledger
-column that energy is booked under. Contact terms carry no smooth force (the contact
+term's force (3, N) in N into F), its stored energy (``energy``, J; a built force with
+an ``energy(state)`` method of its own, the near field's, is booked by that instead) and
+the ledger column that energy is booked under. Contact terms carry no smooth force (the contact
 model handles them); the magnetic term stores no energy (it does no work).
 
 The order of :data:`TERMS` is the order of the force sum
@@ -21,6 +22,7 @@ import numpy as np
 
 from .kernels import body
 from .kernels import near_field as nf
+from .near_field import near_field_force
 from .scene import Scene
 from .state import State
 
@@ -40,23 +42,13 @@ class Term:
 
 
 def _pair_force(scene: Scene, state: State) -> Force:
-    law = scene.near_field
-    # the reference exponents get the pow-free kernel (docs/model.md §2: beta1 = 1, beta2 = 2)
-    if law.beta1 == 1.0 and law.beta2 == 2.0:
-        a1, a2 = law.alpha1, law.alpha2
-
-        def pair(R, V, mask, F):
-            nf.near_field_b12(R[0], R[1], R[2], a1, a2, F[0], F[1], F[2])
-    else:
-        a1, b1, a2, b2 = law.alpha1, law.beta1, law.alpha2, law.beta2
-
-        def pair(R, V, mask, F):
-            nf.near_field_general(R[0], R[1], R[2], a1, b1, a2, b2, F[0], F[1], F[2])
-
-    return pair
+    # direct or tree, resolved once per particle set (solver/near_field.py); the returned
+    # force carries its own energy (the same method), which the ledger uses
+    return near_field_force(scene, state)
 
 
 def _pair_energy(scene: Scene, state: State) -> float:
+    """The exact pair energy (J); the force model books the built force's own instead."""
     law = scene.near_field
     R = state.R
     return float(nf.near_field_energy(R[0], R[1], R[2], law.alpha1, law.beta1, law.alpha2, law.beta2))

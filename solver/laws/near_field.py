@@ -79,3 +79,108 @@ def spring_force(d: float, stiffness: float, rest_length: float) -> float:
 def spring_potential(d: float, stiffness: float, rest_length: float) -> float:
     """k (d - L0)^2 / 2 (J)."""
     return 0.5 * stiffness * (d - rest_length) ** 2
+
+
+# --------------------------------------------------------------------------- tree nodes
+# A node of the near-field tree [docs/model.md §2.6] holds n particles with centroid c
+# and second moments Q_ab = sum_j (r_j - c)_a (r_j - c)_b (about c, not traceless). For a
+# particle at offset x = r_i - c, D = |x|, the potential of one pulling term alpha d^-beta,
+# Phi(r_i) = sum_j phi(|r_i - r_j|), expands as n phi(D) + Q_ab H_ab(x) / 2 (the dipole
+# vanishes about the centroid) with the Hessian H_ab = A delta_ab + B x_a x_b,
+# A = alpha D^-(beta+1), B = -(beta+1) alpha D^-(beta+3); the force is -grad Phi.
+
+
+def node_force(
+    x: float,
+    y: float,
+    z: float,
+    n: float,
+    qxx: float,
+    qxy: float,
+    qxz: float,
+    qyy: float,
+    qyz: float,
+    qzz: float,
+    alpha: float,
+    beta: float,
+) -> tuple[float, float, float]:
+    """Force (N) on a particle at offset (x, y, z) = r_i - c (m) from a node of n
+    particles with second moments Q (m^2), for one pulling term alpha d^-beta, to
+    quadrupole order:
+
+        F = -n alpha D^-(beta+1) x
+            + (beta+1) alpha D^-(beta+3) / 2 [x tr Q + 2 Q x - (beta+3) x (x.Q.x) / D^2]
+
+    The monopole pulls i towards c. Valid for D well outside the node (D > its radius
+    b_max; the truncation error falls as (b_max / D)^3 relative to the monopole).
+    """
+    r2 = x * x + y * y + z * z
+    a = alpha * r2 ** (-0.5 * (beta + 1.0))
+    qx = qxx * x + qxy * y + qxz * z
+    qy = qxy * x + qyy * y + qyz * z
+    qz = qxz * x + qyz * y + qzz * z
+    xqx = x * qx + y * qy + z * qz
+    trace = qxx + qyy + qzz
+    c = 0.5 * (beta + 1.0) * a / r2
+    radial = -n * a + c * (trace - (beta + 3.0) * xqx / r2)
+    return radial * x + 2.0 * c * qx, radial * y + 2.0 * c * qy, radial * z + 2.0 * c * qz
+
+
+def node_force_b12(
+    x: float,
+    y: float,
+    z: float,
+    n: float,
+    qxx: float,
+    qxy: float,
+    qxz: float,
+    qyy: float,
+    qyz: float,
+    qzz: float,
+    alpha1: float,
+    alpha2: float,
+) -> tuple[float, float, float]:
+    """:func:`node_force` of the attraction (alpha1, beta = 1) minus the repulsion
+    (alpha2, beta = 2), with u = 1/D and no ``pow``:
+
+        F = -n (alpha1 u^2 - alpha2 u^3) x + (a - b)(x tr Q + 2 Q x) - (4 a - 5 b) u^2 (x.Q.x) x,
+        a = alpha1 u^4,  b = 3 alpha2 u^5 / 2.
+    """
+    r2 = x * x + y * y + z * z
+    u = 1.0 / math.sqrt(r2)
+    u2 = u * u
+    a = alpha1 * u2 * u2
+    b = 1.5 * alpha2 * u2 * u2 * u
+    qx = qxx * x + qxy * y + qxz * z
+    qy = qxy * x + qyy * y + qyz * z
+    qz = qxz * x + qyz * y + qzz * z
+    xqx = x * qx + y * qy + z * qz
+    trace = qxx + qyy + qzz
+    radial = -n * (alpha1 - alpha2 * u) * u2 + (a - b) * trace - (4.0 * a - 5.0 * b) * u2 * xqx
+    quad = 2.0 * (a - b)
+    return radial * x + quad * qx, radial * y + quad * qy, radial * z + quad * qz
+
+
+def node_potential(
+    x: float,
+    y: float,
+    z: float,
+    n: float,
+    qxx: float,
+    qxy: float,
+    qxz: float,
+    qyy: float,
+    qyz: float,
+    qzz: float,
+    alpha: float,
+    beta: float,
+) -> float:
+    """Potential (J) at offset (x, y, z) = r_i - c of a node of n particles, one pulling
+    term alpha d^-beta, to quadrupole order: n phi(D) + (A tr Q + B x.Q.x) / 2 with
+    phi = :func:`term_potential_r2`, A = alpha D^-(beta+1), B = -(beta+1) alpha D^-(beta+3)."""
+    r2 = x * x + y * y + z * z
+    a = alpha * r2 ** (-0.5 * (beta + 1.0))
+    xqx = qxx * x * x + qyy * y * y + qzz * z * z + 2.0 * (qxy * x * y + qxz * x * z + qyz * y * z)
+    return n * term_potential_r2(r2, alpha, beta) + 0.5 * (
+        a * (qxx + qyy + qzz) - (beta + 1.0) * a * xqx / r2
+    )

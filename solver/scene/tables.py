@@ -47,6 +47,14 @@ class NearField:
 
     The optional short-range augmentation alpha_a d^beta_a n_ij for
     d <= (a_i + a_j) delta_a is off unless ``augment_alpha`` is non-zero.
+
+    How the sum over pairs is evaluated [docs/model.md §2.6]: ``method`` "direct" (every
+    pair, exact), "tree" (Barnes-Hut octree with opening angle ``theta``, 0 <= theta < 1;
+    theta = 0 is the direct sum) or "auto" (direct below :data:`solver.near_field.TREE_CROSSOVER_N`
+    particles, else the tree with theta chosen at the start for a median relative force
+    error <= 1e-3 and a 99th percentile <= 1e-2). Pairs closer than ``direct_within``
+    radii (of the largest particle) are always summed directly; ``leaf_size`` particles
+    at most per tree leaf.
     """
 
     alpha1: float = 0.5
@@ -56,6 +64,10 @@ class NearField:
     augment_alpha: float = 0.0
     augment_beta: float = 1.0
     augment_delta: float = 1.0
+    method: str = "direct"
+    theta: float = 0.6
+    direct_within: float = 4.0
+    leaf_size: int = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -164,6 +176,8 @@ class Contact:
 
 
 #: the integrators (``solver/integrators`` maps each name to its class)
+#: how the near-field pair sum is evaluated (docs/model.md §2.6)
+NEAR_FIELD_METHODS = ("direct", "tree", "auto")
 METHODS = ("adaptive-phi", "fixed-phi", "euler", "verlet", "boris", "respa")
 #: the contact models (``solver/contacts`` maps each to its class)
 CONTACT_MODELS = ("impulse", "soft")
@@ -329,6 +343,8 @@ UNITS: dict[str, str] = {
     "near_field.alpha1": "N m^beta1", "near_field.beta1": "1", "near_field.alpha2": "N m^beta2",
     "near_field.beta2": "1", "near_field.augment_alpha": "N m^-augment_beta",
     "near_field.augment_beta": "1", "near_field.augment_delta": "1 (of a_i + a_j)",
+    "near_field.method": "", "near_field.theta": "1 (node radius / distance)",
+    "near_field.direct_within": "radii", "near_field.leaf_size": "particles",
     "spring.pairs": "", "spring.stiffness": "N/m", "spring.rest_length": "m",
     "field.E": "N/C", "field.B": "T", "field.E_from_x": "m",
     "wall.x": "m", "wall.facing": "", "wall.penalty_stiffness": "N/m^penalty_exponent",

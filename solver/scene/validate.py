@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .checks import _check_range, _choice, _fail
-from .tables import ANALYSES, CONTACT_MODELS, METHODS, Scene
+from .tables import ANALYSES, CONTACT_MODELS, METHODS, NEAR_FIELD_METHODS, Scene
 
 
 def validate(scene: Scene) -> None:
@@ -52,6 +52,11 @@ def validate(scene: Scene) -> None:
         nf = scene.near_field
         for key in ("alpha1", "alpha2", "augment_delta"):
             _check_range(f"near_field.{key}", getattr(nf, key), 0.0)
+        _choice("near_field.method", nf.method, NEAR_FIELD_METHODS)
+        # theta < 1: a group is never accepted by a node that contains it (docs/model.md §2.6)
+        _check_range("near_field.theta", nf.theta, 0.0, 1.0, high_open=True)
+        _check_range("near_field.direct_within", nf.direct_within, 0.0)
+        _check_range("near_field.leaf_size", nf.leaf_size, 1, 4096)
     if scene.spring is not None:
         s = scene.spring
         _check_range("spring.stiffness", s.stiffness, 0.0)
