@@ -12,6 +12,12 @@ Layout::
     /ledger           (rows, 9)       attrs: columns
     /traces/<id>      (rows, 7)       t, x, y, z, vx, vy, vz
     /snapshots/<k>    attrs t; datasets ids, positions, velocities
+
+Every dataset that grows with the particles or the steps (all of the above; the
+attributes stay as they are) is chunked by whole rows (at most :data:`CHUNK_BYTES` a
+chunk) and compressed with gzip (:data:`COMPRESSION`: level 4 after the byte shuffle
+filter, lossless), which every HDF5 reader (h5py, h5dump, ParaView) decodes without a
+plugin; an empty dataset is written contiguous (there is nothing to compress).
 """
 
 from __future__ import annotations
@@ -29,6 +35,26 @@ from .scene import scene_from_toml
 
 RUN_FORMAT = "solver-run-1"
 SWEEP_FORMAT = "sweep-1"
+
+#: bytes of one chunk at most, in whole rows: big enough for gzip to work on and for a
+#: full read to touch few chunks, small enough that reading part of a large snapshot
+#: decompresses little beyond it
+CHUNK_BYTES = 2**20
+#: gzip (deflate) is built into every HDF5 library, unlike lzf; the shuffle filter groups
+#: the bytes of equal significance first, which is what makes float64 arrays compress
+COMPRESSION: dict = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+
+
+def put_array(group: h5py.Group, name: str, data) -> h5py.Dataset:
+    """Write ``data`` (an array of any shape, (rows, ...)) as dataset ``name`` of
+    ``group``, chunked by whole rows and compressed (:data:`COMPRESSION`); empty or
+    scalar data is written contiguous."""
+    data = np.asarray(data)
+    if data.ndim == 0 or data.size == 0:
+        return group.create_dataset(name, data=data)
+    row_bytes = max(data.itemsize * int(np.prod(data.shape[1:])), 1)
+    rows = max(1, min(data.shape[0], CHUNK_BYTES // row_bytes))
+    return group.create_dataset(name, data=data, chunks=(rows, *data.shape[1:]), **COMPRESSION)
 
 
 def file_kind(path: str | Path) -> str:
@@ -128,25 +154,25 @@ def _write(result: RunResult, tmp: Path) -> None:
         f.attrs["provenance_json"] = json.dumps(prov)
         f.create_group("summary").attrs["json"] = json.dumps(result.to_json())
         final = f.create_group("final")
-        final["positions"] = result.positions
-        final["velocities"] = result.velocities
-        final["radii"] = result.radii
-        final["masses"] = result.masses
-        final["ids"] = result.ids
-        final["removed_ids"] = result.removed_ids
-        f.create_group("steps")["dt"] = result.dt_series
-        ledger = f.create_dataset("ledger", data=np.asarray(result.ledger["rows"], float))
+        put_array(final, "positions", result.positions)
+        put_array(final, "velocities", result.velocities)
+        put_array(final, "radii", result.radii)
+        put_array(final, "masses", result.masses)
+        put_array(final, "ids", result.ids)
+        put_array(final, "removed_ids", result.removed_ids)
+        put_array(f.create_group("steps"), "dt", result.dt_series)
+        ledger = put_array(f, "ledger", np.asarray(result.ledger["rows"], float))
         ledger.attrs["columns"] = json.dumps(result.ledger["columns"])
         traces = f.create_group("traces")
         for pid, rows in result.traces.items():
-            traces[str(pid)] = np.asarray(rows, float)
+            put_array(traces, str(pid), np.asarray(rows, float))
         snaps = f.create_group("snapshots")
         for k, (t, ids, pos, vel) in enumerate(result.snapshots):
             g = snaps.create_group(f"{k:06d}")
             g.attrs["t"] = t
-            g["ids"] = ids
-            g["positions"] = pos
-            g["velocities"] = vel
+            put_array(g, "ids", ids)
+            put_array(g, "positions", pos)
+            put_array(g, "velocities", vel)
 
 
 def read_result(path: str | Path) -> dict:

@@ -35,6 +35,22 @@ import h5py
 import numpy as np
 
 VTKHDF_VERSION = (2, 0)
+#: the per-point datasets of a VTKHDF file (points, point data, vertex offsets and
+#: connectivity) are chunked by whole rows (1 MiB at most) and gzip-compressed after the
+#: shuffle filter, as ``solver/io.py`` writes run files: VTK's HDF5 (ParaView) and h5py
+#: read it without a plugin
+_CHUNK_BYTES = 2**20
+_COMPRESSION: dict = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+
+
+def _put(group: h5py.Group, name: str, data) -> h5py.Dataset:
+    """``data`` as a chunked, compressed dataset (contiguous when empty)."""
+    data = np.asarray(data)
+    if data.ndim == 0 or data.size == 0:
+        return group.create_dataset(name, data=data)
+    row_bytes = max(data.itemsize * int(np.prod(data.shape[1:])), 1)
+    rows = max(1, min(data.shape[0], _CHUNK_BYTES // row_bytes))
+    return group.create_dataset(name, data=data, chunks=(rows, *data.shape[1:]), **_COMPRESSION)
 
 
 @dataclass
@@ -79,9 +95,10 @@ def write_vtkhdf(path: str | Path, frames: list[Frame]) -> Path:
         kind = b"PolyData"
         root.attrs.create("Type", kind, dtype=h5py.string_dtype("ascii", len(kind)))
         root.create_dataset("NumberOfPoints", data=counts)
-        root.create_dataset(
+        _put(
+            root,
             "Points",
-            data=np.concatenate([np.asarray(fr.positions, np.float64).reshape(-1, 3) for fr in frames]),
+            np.concatenate([np.asarray(fr.positions, np.float64).reshape(-1, 3) for fr in frames]),
         )
         # one vertex per particle; no lines, polygons or strips
         for name in ("Vertices", "Lines", "Polygons", "Strips"):
@@ -89,12 +106,8 @@ def write_vtkhdf(path: str | Path, frames: list[Frame]) -> Path:
             if name == "Vertices":
                 g.create_dataset("NumberOfCells", data=counts)
                 g.create_dataset("NumberOfConnectivityIds", data=counts)
-                g.create_dataset(
-                    "Offsets", data=np.concatenate([np.arange(n + 1, dtype=np.int64) for n in counts])
-                )
-                g.create_dataset(
-                    "Connectivity", data=np.concatenate([np.arange(n, dtype=np.int64) for n in counts])
-                )
+                _put(g, "Offsets", np.concatenate([np.arange(n + 1, dtype=np.int64) for n in counts]))
+                _put(g, "Connectivity", np.concatenate([np.arange(n, dtype=np.int64) for n in counts]))
             else:
                 g.create_dataset("NumberOfCells", data=np.zeros(steps, np.int64))
                 g.create_dataset("NumberOfConnectivityIds", data=np.zeros(steps, np.int64))
@@ -102,7 +115,7 @@ def write_vtkhdf(path: str | Path, frames: list[Frame]) -> Path:
                 g.create_dataset("Connectivity", data=np.zeros(0, np.int64))
         pd = root.create_group("PointData")
         for name in frames[0].arrays:
-            pd.create_dataset(name, data=np.concatenate([np.asarray(fr.arrays[name]) for fr in frames]))
+            _put(pd, name, np.concatenate([np.asarray(fr.arrays[name]) for fr in frames]))
         root.create_group("CellData")
         root.create_group("FieldData")
         if steps > 1:
@@ -133,10 +146,11 @@ def _data_array(name: str | None, values: np.ndarray, indent: str) -> str:
     kind = a.dtype.kind
     vtk_type = _VTK_TYPES[kind]
     comps = a.shape[1] if a.ndim == 2 else 1
+    # tolist() makes the Python floats/ints in one C pass; repr is the shortest exact form
     if kind == "f":
-        text = " ".join(repr(float(v)) for v in a.ravel())
+        text = " ".join(map(repr, a.astype(np.float64).ravel().tolist()))
     else:
-        text = " ".join(str(int(v)) for v in a.ravel())
+        text = " ".join(map(str, a.astype(np.int64).ravel().tolist()))
     name_attr = f" Name={quoteattr(name)}" if name else ""
     return (
         f'{indent}<DataArray type="{vtk_type}"{name_attr} NumberOfComponents="{comps}" format="ascii">'
