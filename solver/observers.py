@@ -201,16 +201,37 @@ class Recorder:
         self.trace_ids = tuple(scene.output.trace)
         self.snapshots: list[tuple] = []
         self.trace_rows: dict[int, list] = {k: [] for k in self.trace_ids}
+        # where each traced id sits in the state's arrays, for the ids array it was found
+        # in (the arrays are replaced, not edited, when particles are removed)
+        self._where_ids: np.ndarray | None = None
+        self._where: dict[int, int] = {}
 
     def start(self, state: State) -> None:
         for pid in self.trace_ids:
             self.trace_rows[pid].append((0.0, *state.R[:, pid], *state.V[:, pid]))
 
+    def _locate(self, ids: np.ndarray) -> dict[int, int]:
+        """Index of each traced id still present in ``ids`` (N,): searched (O(N log N))
+        only when the ids array changed, so a step costs O(traced), not O(N)."""
+        if ids is not self._where_ids or any(
+            k >= ids.size or ids[k] != pid for pid, k in self._where.items()
+        ):
+            order = np.argsort(ids, kind="stable")
+            wanted = np.asarray(self.trace_ids, np.int64)
+            at = np.minimum(np.searchsorted(ids[order], wanted), max(ids.size - 1, 0))
+            self._where = {
+                int(pid): int(order[k])
+                for pid, k in zip(wanted, at, strict=True)
+                if ids.size and ids[order[k]] == pid
+            }
+            self._where_ids = ids
+        return self._where
+
     def step(self, state: State, accepted: int) -> None:
         if self.every and accepted % self.every == 0:
             self.snapshots.append((state.t, state.ids.copy(), state.R.T.copy(), state.V.T.copy()))
         if self.trace_ids:
-            where = {int(i): k for k, i in enumerate(state.ids)}
+            where = self._locate(state.ids)
             for pid in self.trace_ids:
                 k = where.get(pid)
                 if k is not None:
