@@ -247,6 +247,20 @@ def _print_summary(summary: dict) -> None:
         f"  overlap: largest pair {ov['run_max_pair_overlap']:.3g}, wall penetration "
         f"{ov['run_max_wall_penetration']:.3g} (radii, over the run)"
     )
+    nf = summary.get("near_field") or {}
+    if nf.get("method") == "tree":
+        final = (
+            f"; at the end {nf['final_error_median']:.2g} / {nf['final_error_p99']:.2g}"
+            if "final_error_median" in nf
+            else ""
+        )
+        print(
+            f"  near field: tree ({nf['chosen_by']}), theta {nf['theta']:.3g}, relative force error "
+            f"median {nf['error_median']:.2g}, 99th percentile {nf['error_p99']:.2g} "
+            f"({nf['error_sample']} particles against the exact sum{final})"
+        )
+    elif nf:
+        print(f"  near field: direct, all pairs ({nf['chosen_by']})")
     led = summary["ledger"]
     print(
         f"  energy ledger: drift {led['drift']:.3g} J ({led['drift_relative']:.3g} relative), "

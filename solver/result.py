@@ -50,6 +50,9 @@ class RunResult:
     complete: bool = True
     #: the contact model and its parameters as run (stiffness, contact time, sub-step ...)
     contact_model: dict = field(default_factory=dict)
+    #: how the near-field sum ran: method, theta, the tree's measured force error at the
+    #: start and the end (solver/near_field.py); empty without a near field
+    near_field: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         """A JSON-ready summary (what ``solver run --json`` prints)."""
@@ -70,6 +73,7 @@ class RunResult:
                 "analysis": self.analysis,
                 "wall_time_s": self.wall_time_s,
                 "contact_model": self.contact_model,
+                "near_field": self.near_field,
             }
         )
 

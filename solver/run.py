@@ -207,6 +207,7 @@ def _result(
         dt_series=np.asarray(stats.dt_history),
         complete=status == "done",
         contact_model=contacts.describe() if contacts is not None else {"model": "none"},
+        near_field=forces.describe(state),
     )
     from .health import diverged, emit_warnings  # blow-up detection [solver/health.py]
 
