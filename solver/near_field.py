@@ -22,10 +22,11 @@ from .kernels import tree
 from .scene import Scene
 from .state import State
 
-#: particles above which the tree is faster than the direct sum at theta ~0.6
-#: (``python -m solver.bench``, scaling table; measured on this project's 2-core machines)
-TREE_CROSSOVER_N = 2000
-AUTO_THETA_START = 0.75
+#: particles above which the tree is faster than the direct sum at the theta of a 1e-3
+#: median error (``python -m solver.bench_tree``: equal at N ~ 3000 on this project's 2-core
+#: machines, 5x faster at 10^4)
+TREE_CROSSOVER_N = 3000
+AUTO_THETA_START = 0.6
 AUTO_THETA_MIN = 0.05
 TARGET_MEDIAN = 1e-3
 TARGET_P99 = 1e-2

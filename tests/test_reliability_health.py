@@ -17,7 +17,7 @@ from solver.health import SolverWarning
 from solver.scene import SceneError, load_scene, load_setting, preset_names, setting_names
 
 ROOT = Path(__file__).resolve().parents[1]
-FAST = [n for n in preset_names() if n != "cluster-impact"]
+FAST = [n for n in preset_names() if not n.startswith("cluster-impact")]
 #: the measured ordinary values stay below limit / MARGIN (the module docstring's table)
 MARGIN = 20.0
 

@@ -198,7 +198,7 @@ def test_the_default_theta_meets_the_targets_on_irregular_clusters(kind):
 
 @pytest.mark.parametrize("kind", ["packed", "fcc"])
 def test_auto_calibrates_theta_to_the_targets(kind):
-    R = cluster(kind, 2500)
+    R = cluster(kind, nfm.TREE_CROSSOVER_N)
     radii = np.full(R.shape[1], 0.05)
     P = [list(map(float, p)) for p in R.T]
     scene = solver.load_scene(
