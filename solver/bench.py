@@ -13,7 +13,10 @@
    numpy, numba and h5py;
 4. soft contacts: the sub-step on a loaded 1000-particle block (ns per particle per
    sub-step), LIGGGHTS on the same deposit where it is installed, and cluster-impact with
-   the named setting ``soft`` (wall time and split).
+   the named setting ``soft`` (wall time and split);
+5. the near-field force evaluation from N = 10^3 to 10^6, direct sum against the tree at
+   the theta of a 1e-3 median error, with REBOUND's tree gravity at equal error
+   (``bench_tree``; ``--tree-max-n`` bounds it).
 
 Machines are shared and noisy: kernel figures are medians of interleaved repeats; the scene
 runs once each (minutes); quote ratios.
@@ -198,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="0.2 s of the scene instead of 1 s")
     p.add_argument("--skip-paper", action="store_true", help="leave out the paper-literal scheme")
     p.add_argument("--skip-soft", action="store_true", help="leave out the soft-contact benchmarks")
+    p.add_argument("--tree-max-n", type=int, default=1_000_000, help="largest N of the tree table (0: none)")
     args = p.parse_args(argv)
     from .bench_kernels import kernel_benchmark
     from .kernels.jit import set_threads
@@ -211,6 +215,11 @@ def main(argv: list[str] | None = None) -> int:
     accurate = None if args.skip_soft else accurate_scene_benchmark(duration)
     liggghts = None if args.skip_soft else _liggghts_ns()
     jit = jit_cost()
+    tree = None
+    if args.tree_max_n:
+        from .bench_tree import SIZES, scaling_benchmark
+
+        tree = scaling_benchmark(tuple(n for n in SIZES if n <= args.tree_max_n))
     out = {
         "kernel_ns_per_pair": kernels["kernel_ns_per_pair"],
         "rebound_ns_per_pair": kernels["rebound_ns_per_pair"],
@@ -230,6 +239,9 @@ def main(argv: list[str] | None = None) -> int:
         "liggghts_ns_per_particle_step": liggghts,
         "cached_start_s": jit["cached_start_s"],
         "jit": jit,
+        "tree_scaling": tree,
+        "tree_ns_per_particle_1e5": None if tree is None else tree["tree_ns_per_particle_1e5"],
+        "tree_crossover_n": None if tree is None else tree["tree_crossover_n"],
         "cpu": _cpu(),
     }
     if args.json:
@@ -287,6 +299,17 @@ def main(argv: list[str] | None = None) -> int:
         f"JIT: cold compile {jit['cold_compile_s']:.1f} s; a second process with the cache warm adds "
         f"{jit['cached_start_s']:.2f} s and compiles {jit['cached_cache_misses']} functions"
     )
+    if tree is not None:
+        from .bench_tree import table
+
+        print("near-field force evaluation, direct against the tree (CPU s, one thread):")
+        for line in table(tree):
+            print("  " + line)
+        cross = tree["tree_crossover_n"]
+        print(
+            f"  slopes: tree {tree['tree_slope']:.2f}, direct {tree['direct_slope']:.2f}; crossover "
+            + (f"N ~ {cross:.0f}" if cross else "none found")
+        )
     return 0
 
 

@@ -54,3 +54,29 @@ def test_replay_dynamic_beats_static_on_uneven_costs():
     dyn = replay(costs, est, ranks=32, per_rank=10, write_cost=0.0, dynamic=True)
     sta = replay(costs, est, ranks=32, per_rank=10, write_cost=0.0, dynamic=False)
     assert dyn["efficiency"] > sta["efficiency"]
+
+
+def test_tree_scaling_benchmark_runs_and_reports_its_figures():
+    from solver.bench_tree import scaling_benchmark, table
+
+    out = scaling_benchmark(sizes=(300, 1000), direct_max_n=1000, rebound_max_n=300)
+    assert [r["n"] for r in out["rows"]] == [300, 1000]
+    for r in out["rows"]:
+        assert r["error_median"] <= 1e-3 and 0.0 < r["theta"] < 1.0
+        assert r["tree_s"] > 0 and r["direct_s"] > 0
+    g = out["rows"][0]["gravity"]
+    assert g["rebound_error_median"] <= 1e-3 and g["solver_error_median"] <= 1e-3
+    assert g["rebound_s"] > 0 and g["solver_s"] > 0
+    assert len(table(out)) == 2 + 2
+
+
+def test_tree_crossover_interpolates_where_the_tree_becomes_faster():
+    from solver.bench_tree import crossover
+
+    rows = [
+        {"n": 1000, "tree_s": 2.0, "direct_s": 1.0, "direct_measured": True},
+        {"n": 4000, "tree_s": 4.0, "direct_s": 16.0, "direct_measured": True},
+    ]
+    # log(t/d) goes from log 2 to log 1/4: zero at a third of the way in log N
+    assert crossover(rows) == pytest.approx(1000 * 4 ** (1 / 3))
+    assert crossover(rows[:1]) is None
