@@ -23,9 +23,9 @@ from .scene import Scene
 from .state import State
 
 #: particles above which the tree is faster than the direct sum at the theta of a 1e-3
-#: median error (``python -m solver.bench_tree``: equal at N ~ 3000 on this project's 2-core
-#: machines, 5x faster at 10^4)
-TREE_CROSSOVER_N = 3000
+#: median error (``python -m solver.bench_tree``, CPU time on this project's 2-core
+#: machines: equal at N ~ 1900, 3.5x faster at 10^4, 25x at 10^5)
+TREE_CROSSOVER_N = 2000
 AUTO_THETA_START = 0.6
 AUTO_THETA_MIN = 0.05
 TARGET_MEDIAN = 1e-3

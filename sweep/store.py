@@ -238,7 +238,16 @@ class Store:
         f.create_dataset("attempts", shape=(0,), maxshape=(None,), dtype=ATTEMPT_DTYPE, chunks=(256,))
         f.create_dataset("runs", shape=(0,), maxshape=(None,), dtype=STR, chunks=(16,))
         f.create_dataset("abandoned", shape=(0,), maxshape=(None,), dtype="S16", chunks=(64,))
-        f.create_dataset("positions", shape=(0, 3), maxshape=(None, 3), dtype=np.float64, chunks=(8192, 3))
+        f.create_dataset(
+            "positions",
+            shape=(0, 3),
+            maxshape=(None, 3),
+            dtype=np.float64,
+            chunks=(8192, 3),
+            compression="gzip",
+            compression_opts=4,
+            shuffle=True,
+        )
         f.flush()
 
     def discard_if_new(self) -> None:
