@@ -87,19 +87,22 @@ def base_overrides(size, E: float, B: float = 0.0) -> dict:
 
 def settings(quick) -> dict[str, dict | str]:
     """The settings judged against the reference (label -> overrides, or a marker for a
-    soft setting relative to the reference's stiffness)."""
+    soft setting relative to the reference's stiffness), in the order they are run: the
+    soft candidates for the default first (they decide it), the impulse model after."""
     impulse = load_setting("impulse")
     free = {**impulse, **load_setting("no-step-limits")}
     return {
         "preset default": {},
-        "paper-literal": {**impulse, **load_setting("paper-literal"), "integrator.max_rejections": 200},
-        "impulse, step limits": impulse,
-        "impulse, no step limits": free,
-        "impulse dt_max/4": {**free, "integrator.dt_max": DT_MAX / 4, "integrator.dt0": DT_MAX / 4},
-        "impulse dt_max/16": {**free, "integrator.dt_max": DT_MAX / 16, "integrator.dt0": DT_MAX / 16},
+        "soft 2.5 %, t_c/20": soft(0.025, 0.05),
+        "soft 3.5 %, t_c/20": soft(0.035, 0.05),
+        "soft 2x softer than the reference": "softer2",
         "soft (setting 'soft': 10 %)": load_setting("soft"),
         "soft 4x softer than the reference": "softer4",
-        "soft 2x softer than the reference": "softer2",
+        "impulse, step limits": impulse,
+        "impulse, no step limits": free,
+        "paper-literal": {**impulse, **load_setting("paper-literal"), "integrator.max_rejections": 200},
+        "impulse dt_max/4": {**free, "integrator.dt_max": DT_MAX / 4, "integrator.dt0": DT_MAX / 4},
+        "impulse dt_max/16": {**free, "integrator.dt_max": DT_MAX / 16, "integrator.dt0": DT_MAX / 16},
     }
 
 
@@ -324,6 +327,7 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
     out["reference_max_overlap"] = m
     out["reference_substep_fraction"] = substep
     out["reference_converged"] = converged
+    rows = []
     for E, B in only_fields or fields(size):
         log(f"  cluster-impact reference at E = {E:g}, B = {B:g} ({size})")
         base = base_overrides(size, E, B)
@@ -333,24 +337,21 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
             "converged": found["converged"] if found else converged,
             "max_overlap": m,
             "substep_fraction": substep,
-            "ensemble": ens,
             "tried": found["tried"] if found else [],
             "searched_here": found is not None,
         }
-        row = {
-            "E": E,
-            "B": B,
-            "reference": {k: v for k, v in ref.items() if k != "ensemble"},
-            "reference_ensemble": ref["ensemble"],
-            "settings": {},
-        }
-        for label, over in labels.items():
-            if over == "softer4":
-                over = soft(4 * m, SUBSTEP)
-            elif over == "softer2":
-                over = soft(2 * m, SUBSTEP)
+        rows.append((base, {"E": E, "B": B, "reference": ref, "reference_ensemble": ens, "settings": {}}))
+    # setting by setting over every field, so that an interrupted study has the first
+    # settings complete (resumed, the stored members are reused)
+    for label, over in labels.items():
+        log(f"  setting: {label}")
+        if over == "softer4":
+            over = soft(4 * m, SUBSTEP)
+        elif over == "softer2":
+            over = soft(2 * m, SUBSTEP)
+        for base, row in rows:
             ens = ensemble({**base, **over}, cache=cache, log=log)
-            sc = compare(ens, ref["ensemble"], ACCURATE_REL)
+            sc = compare(ens, row["reference_ensemble"], ACCURATE_REL)
             row["settings"][label] = {
                 "score": sc["score"],
                 "worst": sc["worst"],
@@ -361,15 +362,17 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
                 "overrides": over,
                 "reused": ens["reused"],
             }
+    for _, row in rows:
+        ens = row["reference_ensemble"]
         row["settings"]["soft reference"] = {
             "score": 0.0,
             "worst": "-",
             "accurate": True,
-            "completed": ref["ensemble"]["completed"],
-            "cpu_seconds_per_run": ref["ensemble"]["cpu_seconds_per_run"],
+            "completed": ens["completed"],
+            "cpu_seconds_per_run": ens["cpu_seconds_per_run"],
             "per_figure": {},
             "overrides": soft(m, substep),
-            "reused": ref["ensemble"]["reused"],
+            "reused": ens["reused"],
         }
         out["fields"].append(row)
     out["cheapest_accurate"] = cheapest_accurate(out)
