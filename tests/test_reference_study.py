@@ -1,0 +1,83 @@
+"""The reference study's logic (verify/studies/reference.py) on synthetic ensembles with
+known answers: no simulation runs. The criterion (docs/model.md §10.5), the stiffness
+search, the stiffest reference carried to every field, and the cheapest accurate setting."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from verify.studies import reference as ref
+
+N = len(ref.FIGURE_NAMES)
+
+
+def fake(mean_d: float, se: float = 0.001, cpu: float = 1.0) -> dict:
+    mean = [1.0] * N
+    mean[ref.FIGURE_NAMES.index("all:mean_d")] = mean_d
+    return {"mean": mean, "se": [se] * N, "cpu_seconds_per_run": cpu, "completed": 8, "reused": False}
+
+
+def test_compare_allows_two_combined_standard_errors_or_the_relative_bound():
+    a, b = fake(1.0, se=0.003), fake(1.0)
+    # 1 % of 1.0 = 0.01 beats 2 * hypot(0.003, 0.001) = 0.0063
+    assert ref.compare(fake(1.0099), b, 0.01)["passed"]
+    assert not ref.compare(fake(1.0101), b, 0.01)["passed"]
+    # with large standard errors two of them combined decide
+    wide = fake(1.0, se=0.02)
+    got = ref.compare(fake(1.05, se=0.02), wide, 0.01)
+    assert got["worst"] == "all:mean_d"
+    assert got["per_figure"]["all:mean_d"]["allowed"] == pytest.approx(2 * math.hypot(0.02, 0.02))
+    assert got["passed"] and a["se"][0] == 0.003
+
+
+def _model(true_d_at):
+    """An ensemble function whose mean d depends on the stiffness only: true_d_at(m)."""
+
+    def ensemble(overrides, seeds=ref.SEEDS, cache=None, log=None):
+        m = overrides.get("contact.max_overlap")
+        if overrides.get("contact.model") == "soft" and m is not None:
+            cost = 10.0 / m**0.5 / overrides["contact.substep_fraction"]
+            return fake(true_d_at(m), cpu=cost)
+        return fake(1.5, cpu=1.0)  # an impulse setting: far off, cheap
+
+    return ensemble
+
+
+def test_search_halves_the_overlap_until_the_stiffness_pair_agrees(monkeypatch):
+    # d depends on m as 1 + 2 m: 5 % vs 2.5 % differ by 0.05 (> 1 %), 1.25 % vs 0.625 % by 0.0125
+    # (> 1 % of 1.03), 0.625 vs 0.3125 by 0.006 (< 1 %)
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 2.0 * m))
+    found = ref.reference({}, None)
+    assert found["converged"]
+    assert [t["max_overlap"] for t in found["tried"]] == [0.05, 0.025, 0.0125, 0.00625]
+    assert found["max_overlap"] == 0.00625 and found["substep_fraction"] == ref.SUBSTEP
+
+
+def test_search_that_never_converges_says_so_and_keeps_the_stiffest(monkeypatch):
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 50.0 * m))
+    found = ref.reference({}, None)
+    assert not found["converged"]
+    assert len(found["tried"]) == ref.MAX_HALVINGS + 1
+    assert found["max_overlap"] == 0.05 / 2 ** (ref.MAX_HALVINGS + 1)
+    assert found["substep_fraction"] == ref.SUBSTEP / 2
+
+
+def test_study_carries_the_stiffest_reference_to_every_field_and_picks_the_cheapest(monkeypatch):
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 0.1 * m))  # converged at once
+    out = ref.study("full", cache=None, log=lambda m: None)
+    assert out["reference_max_overlap"] == 0.05 and out["reference_converged"]
+    assert [(f["E"], f["B"]) for f in out["fields"]] == ref.fields("full")
+    searched = [f for f in out["fields"] if f["reference"]["searched_here"]]
+    assert [(f["E"], f["B"]) for f in searched] == list(ref.CONVERGENCE_FIELDS)
+    for f in out["fields"]:
+        assert set(f["settings"]) == set(ref.settings(False)) | {"soft reference"}
+        assert not f["settings"]["impulse dt_max/16"]["accurate"]  # 1.5 against ~1.005
+    # every soft setting agrees with this flat model; the cheapest fixed one wins (10 %, t_c/40:
+    # cost 10 / sqrt(0.1) / 0.025 against 2.5 % and 3.5 % at t_c/20)
+    costs = {
+        name: out["fields"][0]["settings"][name]["cpu_seconds_per_run"]
+        for name in ("soft 2.5 %, t_c/20", "soft 3.5 %, t_c/20", "soft (setting 'soft': 10 %)")
+    }
+    assert out["cheapest_accurate"]["setting"] == min(costs, key=costs.get)
