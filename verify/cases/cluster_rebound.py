@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from solver.kernels import near_field as nf_kernels
+
 from .. import rebound_check as rb
 from ..common import MASS, CaseResult, observed_order, row, run_scene
 
@@ -137,6 +139,38 @@ def run(quick: bool = True, overrides: dict | None = None) -> CaseResult:
                 kind="bound",
                 section="2",
                 justification="below 1 no pair touches (2a = 0.1 m)",
+            )
+        )
+    # the same cluster with the near field by the tree (docs/model.md §2.6): its end-time error
+    # stays within the direct run's plus the tree's own bound, (1/2) T^2 * 2 max|dF| / m from
+    # the measured largest relative force error (2: the error varies along the path)
+    dt = dts[-1]
+    extra = {"integrator.method": "fixed-phi", "integrator.phi": 0.5}
+    tree_keys = {"near_field.method": "tree", "near_field.theta": 0.6, "near_field.leaf_size": 4}
+    direct_run = run_scene("head-on", settings(P, V, dt, True, extra), overrides)
+    tree_run = run_scene("head-on", settings(P, V, dt, True, {**extra, **tree_keys}), overrides)
+    if direct_run.status == tree_run.status == "done" and tree_run.near_field.get("method") == "tree":
+        ref = refs[True]
+        R0 = np.ascontiguousarray(P.T)
+        F0 = np.zeros_like(R0)
+        nf_kernels.near_field_b12(R0[0], R0[1], R0[2], LAW["alpha1"], LAW["alpha2"], *F0)
+        info = tree_run.near_field
+        bound = DURATION**2 * info["error_max"] * float(np.linalg.norm(F0, axis=0).max()) / MASS
+        err_direct = float(np.max(np.linalg.norm(direct_run.positions - ref["positions"], axis=1)))
+        err_tree = float(np.max(np.linalg.norm(tree_run.positions - ref["positions"], axis=1)))
+        cr.rows.append(
+            row(
+                f"cluster vs REBOUND with the tree (theta 0.6), phi=1/2 at dt {dt:g}: end error / "
+                "(direct run's error + the tree's bound)",
+                0.0,
+                err_tree / (err_direct + bound),
+                1.0,
+                kind="bound",
+                section="2.6",
+                justification="tree force error (measured, largest of 256 sampled) integrated over T: "
+                "(1/2) T^2 * 2 max|dF| / m, added to the integrator's error",
+                notes=f"tree force error median {info['error_median']:.2g}, largest {info['error_max']:.2g}; "
+                f"direct run's error {err_direct:.3g} m, bound {bound:.3g} m",
             )
         )
     cr.data = {
