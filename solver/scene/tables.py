@@ -65,7 +65,7 @@ class NearField:
     augment_beta: float = 1.0
     augment_delta: float = 1.0
     method: str = "direct"
-    theta: float = 0.6
+    theta: float = 0.4
     direct_within: float = 4.0
     leaf_size: int = 16
 
