@@ -76,10 +76,7 @@ def _exact(R, idx, law):
 def _our_tree(R, law, theta, within):
     a1, b1, a2, b2 = law
     F = np.zeros_like(R)
-    if b1 == 1.0 and b2 == 2.0:
-        tree.tree_forces_b12(R[0], R[1], R[2], a1, a2, theta, within, LEAF, *F)
-    else:
-        tree.tree_forces_general(R[0], R[1], R[2], a1, b1, a2, b2, theta, within, LEAF, *F)
+    tree.tree_forces(R[0], R[1], R[2], a1, b1, a2, b2, theta, within, LEAF, *F)
     return F
 
 

@@ -90,23 +90,10 @@ class NearFieldForce:
 
     def _tree(self, R: np.ndarray, F: np.ndarray) -> tuple[int, int]:
         law = self.law
-        if self.b12:
-            return tree.tree_forces_b12(
-                R[0], R[1], R[2], law.alpha1, law.alpha2, self.theta, self.direct_within, self.leaf_size, *F
-            )
-        return tree.tree_forces_general(
-            R[0],
-            R[1],
-            R[2],
-            law.alpha1,
-            law.beta1,
-            law.alpha2,
-            law.beta2,
-            self.theta,
-            self.direct_within,
-            self.leaf_size,
-            *F,
-        )
+        return tree.tree_forces(
+            R[0], R[1], R[2], law.alpha1, law.beta1, law.alpha2, law.beta2,
+            self.theta, self.direct_within, self.leaf_size, *F,
+        )  # fmt: skip
 
     def energy(self, state: State) -> float:
         """Stored pair energy (J), each pair once, by this force's method."""

@@ -52,7 +52,7 @@ def direct(R):
 
 def by_tree(R, theta, within=0.2, leaf=16):
     F = np.zeros_like(R)
-    tree.tree_forces_b12(R[0], R[1], R[2], A1, A2, theta, within, leaf, F[0], F[1], F[2])
+    tree.tree_forces(R[0], R[1], R[2], A1, B1, A2, B2, theta, within, leaf, F[0], F[1], F[2])
     return F
 
 
@@ -243,7 +243,7 @@ def test_general_exponents_by_tree():
     nf.near_field_general(R[0], R[1], R[2], A1, b1, A2, b2, F[0], F[1], F[2])
     G = np.zeros_like(R)
     # a steeper law converges more slowly in theta: 0.3 for the targets here
-    tree.tree_forces_general(R[0], R[1], R[2], A1, b1, A2, b2, 0.3, 0.2, 16, G[0], G[1], G[2])
+    tree.tree_forces(R[0], R[1], R[2], A1, b1, A2, b2, 0.3, 0.2, 16, G[0], G[1], G[2])
     median, p99 = errors(G, F)
     assert median < 1e-3 and p99 < 1e-2
 
@@ -369,3 +369,21 @@ def test_contact_free_cluster_with_the_tree_against_rebound():
 
     assert err(tree_run) <= err(direct_run) + bound
     assert np.max(np.linalg.norm(tree_run.positions - direct_run.positions, axis=1)) <= bound
+
+
+def test_b12_potential_laws_equal_the_general_ones():
+    _, _, q = _node()
+    for x in ([3.0, 1.0, -2.0], [0.5, 7.0, 0.2]):
+        general = laws.node_potential(*x, 30, *q, A1, 1.0) - laws.node_potential(*x, 30, *q, A2, 2.0)
+        assert laws.node_potential_b12(*x, 30, *q, A1, A2) == pytest.approx(general, rel=1e-13)
+    for r2 in (0.01, 1.0, 7.3):
+        general = laws.term_potential_r2(r2, A1, 1.0) - laws.term_potential_r2(r2, A2, 2.0)
+        assert laws.pair_potential_b12_r2(r2, A1, A2) == pytest.approx(general, rel=1e-13, abs=1e-15)
+
+
+def test_tree_potential_of_general_exponents():
+    R = cluster("packed")
+    b1, b2 = 1.5, 3.0
+    exact = nf.near_field_energy(R[0], R[1], R[2], A1, b1, A2, b2)
+    got = tree.tree_potential(R[0], R[1], R[2], A1, b1, A2, b2, 0.3, 0.2, 16)
+    assert got == pytest.approx(exact, rel=1e-4)

@@ -37,6 +37,8 @@ from .jit import jit, law
 _node_force = law(laws.node_force)
 _node_force_b12 = law(laws.node_force_b12)
 _node_potential = law(laws.node_potential)
+_node_potential_b12 = law(laws.node_potential_b12)
+_pair_potential_b12_r2 = law(laws.pair_potential_b12_r2)
 _pair_coefficient_b12 = law(laws.pair_coefficient_b12)
 _pair_coefficient = law(laws.pair_coefficient)
 _term_potential_r2 = law(laws.term_potential_r2)
@@ -264,90 +266,171 @@ def _setup(x, y, z, leaf_size):
 
 
 @jit
-def tree_forces_b12(x, y, z, alpha1, alpha2, theta, direct_within, leaf_size, fx, fy, fz):
-    """Add the beta1 = 1, beta2 = 2 near-field forces (N) to fx, fy, fz (shape (N,)),
-    by the tree with opening angle ``theta`` (0 < theta < 1) and pairs closer than
-    ``direct_within`` (m) always summed directly. Returns the number of accepted
-    node-particle interactions and of direct pairs (for the benchmarks)."""
-    order, xs, ys, zs, count, start, end, skip, n, cx, cy, cz, q, bmax = _setup(x, y, z, leaf_size)
-    N = x.shape[0]
-    inv_theta = 1.0 / theta
-    mlist = np.empty(count, np.int64)
-    dlist = np.empty((2, count), np.int64)
-    M = np.empty((10, count))
-    P = np.empty((3, N))
-    nodes_used = 0
-    pairs_used = 0
-    for leaf in range(count):
-        if skip[leaf] != leaf + 1:
-            continue
-        nm, nd = _lists(
-            leaf, xs, ys, zs, start, end, skip, n, cx, cy, cz, q, bmax, inv_theta, direct_within, mlist, dlist
-        )
-        npart = _gather(nm, nd, mlist, dlist, xs, ys, zs, n, cx, cy, cz, q, M, P)
-        s = start[leaf]
-        e = end[leaf]
-        nodes_used += nm * (e - s)
-        pairs_used += npart * (e - s) + (e - s) * (e - s - 1)
-        for i in range(s, e):
-            xi = xs[i]
-            yi = ys[i]
-            zi = zs[i]
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
-            for t in range(nm):
-                ax, ay, az = _node_force_b12(
-                    xi - M[1, t],
-                    yi - M[2, t],
-                    zi - M[3, t],
-                    M[0, t],
-                    M[4, t],
-                    M[5, t],
-                    M[6, t],
-                    M[7, t],
-                    M[8, t],
-                    M[9, t],
-                    alpha1,
-                    alpha2,
-                )
-                gx += ax
-                gy += ay
-                gz += az
-            for t in range(npart):
-                dx = P[0, t] - xi
-                dy = P[1, t] - yi
-                dz = P[2, t] - zi
+def _leaf_forces_b12(s, e, xs, ys, zs, nm, M, npart, P, alpha1, alpha2, order, fx, fy, fz):
+    """Forces on the sorted particles s <= i < e of one leaf (beta = 1, 2), into fx, fy, fz
+    at their original indices ``order[i]``."""
+    for i in range(s, e):
+        xi = xs[i]
+        yi = ys[i]
+        zi = zs[i]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for t in range(nm):
+            ax, ay, az = _node_force_b12(
+                xi - M[1, t], yi - M[2, t], zi - M[3, t], M[0, t],
+                M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha1, alpha2,
+            )  # fmt: skip
+            gx += ax
+            gy += ay
+            gz += az
+        for t in range(npart):
+            dx = P[0, t] - xi
+            dy = P[1, t] - yi
+            dz = P[2, t] - zi
+            c = _pair_coefficient_b12(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
+            gx += c * dx
+            gy += c * dy
+            gz += c * dz
+        for j in range(s, e):
+            if j != i:
+                dx = xs[j] - xi
+                dy = ys[j] - yi
+                dz = zs[j] - zi
                 c = _pair_coefficient_b12(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
                 gx += c * dx
                 gy += c * dy
                 gz += c * dz
-            for j in range(s, e):
-                if j != i:
-                    dx = xs[j] - xi
-                    dy = ys[j] - yi
-                    dz = zs[j] - zi
-                    c = _pair_coefficient_b12(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
-                    gx += c * dx
-                    gy += c * dy
-                    gz += c * dz
-            o = order[i]
-            fx[o] += gx
-            fy[o] += gy
-            fz[o] += gz
-    return nodes_used, pairs_used
+        o = order[i]
+        fx[o] += gx
+        fy[o] += gy
+        fz[o] += gz
 
 
 @jit
-def tree_forces_general(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_within, leaf_size, fx, fy, fz):
-    """:func:`tree_forces_b12` for any exponents (``pow`` per interaction)."""
+def _leaf_forces_general(s, e, xs, ys, zs, nm, M, npart, P, alpha1, beta1, alpha2, beta2, order, fx, fy, fz):
+    """:func:`_leaf_forces_b12` for any exponents (``pow`` per interaction)."""
+    for i in range(s, e):
+        xi = xs[i]
+        yi = ys[i]
+        zi = zs[i]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for t in range(nm):
+            ox = xi - M[1, t]
+            oy = yi - M[2, t]
+            oz = zi - M[3, t]
+            ax, ay, az = _node_force(
+                ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha1, beta1
+            )
+            bx, by, bz = _node_force(
+                ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha2, beta2
+            )
+            gx += ax - bx
+            gy += ay - by
+            gz += az - bz
+        for t in range(npart):
+            dx = P[0, t] - xi
+            dy = P[1, t] - yi
+            dz = P[2, t] - zi
+            c = _pair_coefficient(dx * dx + dy * dy + dz * dz, alpha1, beta1, alpha2, beta2)
+            gx += c * dx
+            gy += c * dy
+            gz += c * dz
+        for j in range(s, e):
+            if j != i:
+                dx = xs[j] - xi
+                dy = ys[j] - yi
+                dz = zs[j] - zi
+                c = _pair_coefficient(dx * dx + dy * dy + dz * dz, alpha1, beta1, alpha2, beta2)
+                gx += c * dx
+                gy += c * dy
+                gz += c * dz
+        o = order[i]
+        fx[o] += gx
+        fy[o] += gy
+        fz[o] += gz
+
+
+@jit
+def _leaf_potential_b12(s, e, xs, ys, zs, nm, M, npart, P, alpha1, alpha2):
+    """Sum of Phi_i over the leaf's sorted particles s <= i < e (beta = 1, 2)."""
+    total = 0.0
+    for i in range(s, e):
+        xi = xs[i]
+        yi = ys[i]
+        zi = zs[i]
+        phi = 0.0
+        for t in range(nm):
+            phi += _node_potential_b12(
+                xi - M[1, t], yi - M[2, t], zi - M[3, t], M[0, t],
+                M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha1, alpha2,
+            )  # fmt: skip
+        for t in range(npart):
+            dx = P[0, t] - xi
+            dy = P[1, t] - yi
+            dz = P[2, t] - zi
+            phi += _pair_potential_b12_r2(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
+        for j in range(s, e):
+            if j != i:
+                dx = xs[j] - xi
+                dy = ys[j] - yi
+                dz = zs[j] - zi
+                phi += _pair_potential_b12_r2(dx * dx + dy * dy + dz * dz, alpha1, alpha2)
+        total += phi
+    return total
+
+
+@jit
+def _leaf_potential_general(s, e, xs, ys, zs, nm, M, npart, P, alpha1, beta1, alpha2, beta2):
+    """:func:`_leaf_potential_b12` for any exponents."""
+    total = 0.0
+    for i in range(s, e):
+        xi = xs[i]
+        yi = ys[i]
+        zi = zs[i]
+        phi = 0.0
+        for t in range(nm):
+            ox = xi - M[1, t]
+            oy = yi - M[2, t]
+            oz = zi - M[3, t]
+            phi += _node_potential(
+                ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha1, beta1
+            ) - _node_potential(
+                ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha2, beta2
+            )
+        for t in range(npart):
+            dx = P[0, t] - xi
+            dy = P[1, t] - yi
+            dz = P[2, t] - zi
+            r2 = dx * dx + dy * dy + dz * dz
+            phi += _term_potential_r2(r2, alpha1, beta1) - _term_potential_r2(r2, alpha2, beta2)
+        for j in range(s, e):
+            if j != i:
+                dx = xs[j] - xi
+                dy = ys[j] - yi
+                dz = zs[j] - zi
+                r2 = dx * dx + dy * dy + dz * dz
+                phi += _term_potential_r2(r2, alpha1, beta1) - _term_potential_r2(r2, alpha2, beta2)
+        total += phi
+    return total
+
+
+@jit
+def tree_forces(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_within, leaf_size, fx, fy, fz):
+    """Add the near-field forces (N) to fx, fy, fz (shape (N,)) by the tree with opening
+    angle ``theta`` (0 < theta < 1), pairs closer than ``direct_within`` (m) always summed
+    directly. The reference exponents (1, 2) take the ``pow``-free laws (the choice is made
+    once per leaf, outside the loops). Returns the numbers of node-particle interactions
+    and of direct pairs (for the benchmarks)."""
     order, xs, ys, zs, count, start, end, skip, n, cx, cy, cz, q, bmax = _setup(x, y, z, leaf_size)
-    N = x.shape[0]
+    b12 = beta1 == 1.0 and beta2 == 2.0
     inv_theta = 1.0 / theta
     mlist = np.empty(count, np.int64)
     dlist = np.empty((2, count), np.int64)
     M = np.empty((10, count))
-    P = np.empty((3, N))
+    P = np.empty((3, x.shape[0]))
     nodes_used = 0
     pairs_used = 0
     for leaf in range(count):
@@ -361,47 +444,12 @@ def tree_forces_general(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_wit
         e = end[leaf]
         nodes_used += nm * (e - s)
         pairs_used += npart * (e - s) + (e - s) * (e - s - 1)
-        for i in range(s, e):
-            xi = xs[i]
-            yi = ys[i]
-            zi = zs[i]
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
-            for t in range(nm):
-                ox = xi - M[1, t]
-                oy = yi - M[2, t]
-                oz = zi - M[3, t]
-                ax, ay, az = _node_force(
-                    ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha1, beta1
-                )
-                bx, by, bz = _node_force(
-                    ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha2, beta2
-                )
-                gx += ax - bx
-                gy += ay - by
-                gz += az - bz
-            for t in range(npart):
-                dx = P[0, t] - xi
-                dy = P[1, t] - yi
-                dz = P[2, t] - zi
-                c = _pair_coefficient(dx * dx + dy * dy + dz * dz, alpha1, beta1, alpha2, beta2)
-                gx += c * dx
-                gy += c * dy
-                gz += c * dz
-            for j in range(s, e):
-                if j != i:
-                    dx = xs[j] - xi
-                    dy = ys[j] - yi
-                    dz = zs[j] - zi
-                    c = _pair_coefficient(dx * dx + dy * dy + dz * dz, alpha1, beta1, alpha2, beta2)
-                    gx += c * dx
-                    gy += c * dy
-                    gz += c * dz
-            o = order[i]
-            fx[o] += gx
-            fy[o] += gy
-            fz[o] += gz
+        if b12:
+            _leaf_forces_b12(s, e, xs, ys, zs, nm, M, npart, P, alpha1, alpha2, order, fx, fy, fz)
+        else:
+            _leaf_forces_general(
+                s, e, xs, ys, zs, nm, M, npart, P, alpha1, beta1, alpha2, beta2, order, fx, fy, fz
+            )
     return nodes_used, pairs_used
 
 
@@ -410,12 +458,12 @@ def tree_potential(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_within, 
     """Total pair potential U (J; each pair once, as ``near_field.near_field_energy``)
     by the tree: U = sum_i Phi_i / 2 with Phi_i from the same lists as the forces."""
     order, xs, ys, zs, count, start, end, skip, n, cx, cy, cz, q, bmax = _setup(x, y, z, leaf_size)
-    N = x.shape[0]
+    b12 = beta1 == 1.0 and beta2 == 2.0
     inv_theta = 1.0 / theta
     mlist = np.empty(count, np.int64)
     dlist = np.empty((2, count), np.int64)
     M = np.empty((10, count))
-    P = np.empty((3, N))
+    P = np.empty((3, x.shape[0]))
     total = 0.0
     for leaf in range(count):
         if skip[leaf] != leaf + 1:
@@ -426,34 +474,10 @@ def tree_potential(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_within, 
         npart = _gather(nm, nd, mlist, dlist, xs, ys, zs, n, cx, cy, cz, q, M, P)
         s = start[leaf]
         e = end[leaf]
-        for i in range(s, e):
-            xi = xs[i]
-            yi = ys[i]
-            zi = zs[i]
-            phi = 0.0
-            for t in range(nm):
-                ox = xi - M[1, t]
-                oy = yi - M[2, t]
-                oz = zi - M[3, t]
-                phi += _node_potential(
-                    ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha1, beta1
-                ) - _node_potential(
-                    ox, oy, oz, M[0, t], M[4, t], M[5, t], M[6, t], M[7, t], M[8, t], M[9, t], alpha2, beta2
-                )
-            for t in range(npart):
-                dx = P[0, t] - xi
-                dy = P[1, t] - yi
-                dz = P[2, t] - zi
-                r2 = dx * dx + dy * dy + dz * dz
-                phi += _term_potential_r2(r2, alpha1, beta1) - _term_potential_r2(r2, alpha2, beta2)
-            for j in range(s, e):
-                if j != i:
-                    dx = xs[j] - xi
-                    dy = ys[j] - yi
-                    dz = zs[j] - zi
-                    r2 = dx * dx + dy * dy + dz * dz
-                    phi += _term_potential_r2(r2, alpha1, beta1) - _term_potential_r2(r2, alpha2, beta2)
-            total += phi
+        if b12:
+            total += _leaf_potential_b12(s, e, xs, ys, zs, nm, M, npart, P, alpha1, alpha2)
+        else:
+            total += _leaf_potential_general(s, e, xs, ys, zs, nm, M, npart, P, alpha1, beta1, alpha2, beta2)
     return 0.5 * total
 
 
@@ -462,6 +486,7 @@ def direct_forces_of(sample, x, y, z, alpha1, beta1, alpha2, beta2, fx, fy, fz):
     """Exact near-field forces (N) on the particles ``sample`` (int64, shape (M,)) from
     all others, into fx, fy, fz (shape (M,)): O(M N), the tree's error estimate."""
     N = x.shape[0]
+    b12 = beta1 == 1.0 and beta2 == 2.0
     for t in range(sample.shape[0]):
         i = sample[t]
         xi = x[i]
@@ -475,7 +500,11 @@ def direct_forces_of(sample, x, y, z, alpha1, beta1, alpha2, beta2, fx, fy, fz):
                 dx = x[j] - xi
                 dy = y[j] - yi
                 dz = z[j] - zi
-                c = _pair_coefficient(dx * dx + dy * dy + dz * dz, alpha1, beta1, alpha2, beta2)
+                r2 = dx * dx + dy * dy + dz * dz
+                if b12:
+                    c = _pair_coefficient_b12(r2, alpha1, alpha2)
+                else:
+                    c = _pair_coefficient(r2, alpha1, beta1, alpha2, beta2)
                 gx += c * dx
                 gy += c * dy
                 gz += c * dz

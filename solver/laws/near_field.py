@@ -184,3 +184,38 @@ def node_potential(
     return n * term_potential_r2(r2, alpha, beta) + 0.5 * (
         a * (qxx + qyy + qzz) - (beta + 1.0) * a * xqx / r2
     )
+
+
+def node_potential_b12(
+    x: float,
+    y: float,
+    z: float,
+    n: float,
+    qxx: float,
+    qxy: float,
+    qxz: float,
+    qyy: float,
+    qyz: float,
+    qzz: float,
+    alpha1: float,
+    alpha2: float,
+) -> float:
+    """:func:`node_potential` of the attraction (alpha1, beta = 1) minus the repulsion
+    (alpha2, beta = 2) with u = 1/D and one logarithm, no ``pow``:
+
+        n (alpha1 ln D + alpha2 u)
+        + [(alpha1 u^2 - alpha2 u^3) tr Q - (2 alpha1 u^4 - 3 alpha2 u^5) x.Q.x] / 2
+    """
+    r2 = x * x + y * y + z * z
+    u = 1.0 / math.sqrt(r2)
+    u2 = u * u
+    xqx = qxx * x * x + qyy * y * y + qzz * z * z + 2.0 * (qxy * x * y + qxz * x * z + qyz * y * z)
+    a = (alpha1 - alpha2 * u) * u2
+    b = (2.0 * alpha1 - 3.0 * alpha2 * u) * u2 * u2
+    return n * (0.5 * alpha1 * math.log(r2) + alpha2 * u) + 0.5 * (a * (qxx + qyy + qzz) - b * xqx)
+
+
+def pair_potential_b12_r2(r2: float, alpha1: float, alpha2: float) -> float:
+    """:func:`pair_potential` for beta1 = 1, beta2 = 2 as a function of r2 = d^2:
+    alpha1 ln d + alpha2 / d (one logarithm and one square root, no ``pow``)."""
+    return 0.5 * alpha1 * math.log(r2) + alpha2 / math.sqrt(r2)
