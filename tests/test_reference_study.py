@@ -81,3 +81,24 @@ def test_study_carries_the_stiffest_reference_to_every_field_and_picks_the_cheap
         for name in ("soft 2.5 %, t_c/20", "soft 3.5 %, t_c/20", "soft (setting 'soft': 10 %)")
     }
     assert out["cheapest_accurate"]["setting"] == min(costs, key=costs.get)
+
+
+def test_canonical_scene_ignores_defaults_names_and_descriptions():
+    import solver
+
+    base = solver.load_scene("cluster-impact", {"seed": 3})
+    same = solver.load_scene("cluster-impact", {"seed": 3, "near_field.method": "direct", "name": "x"})
+    other = solver.load_scene("cluster-impact", {"seed": 3, "near_field.method": "tree"})
+    assert ref.canonical_scene(base) == ref.canonical_scene(same)
+    assert ref.canonical_scene(base) != ref.canonical_scene(other)
+    assert ref._scene_hash(base) != ref._scene_hash(solver.load_scene("cluster-impact", {"seed": 4}))
+    assert "method" not in ref.canonical_scene(base).split("[near_field]")[1].split("[")[0]
+
+
+def test_stored_results_are_reused_for_the_same_sources_or_the_same_golden_record():
+    now = ref.code_version()
+    assert now["golden_record"] is not None
+    assert ref.reusable(dict(now), now)
+    assert ref.reusable({"source_fingerprint": "old", "golden_record": now["golden_record"]}, now)
+    assert not ref.reusable({"source_fingerprint": "old", "golden_record": "other"}, now)
+    assert not ref.reusable({"source_fingerprint": "old"}, now)

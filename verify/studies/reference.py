@@ -17,9 +17,11 @@ in its contact step and its stiffness:
   deposition fraction, the layer thickness from the wall (x_wall - mean x), the standard
   deviations of x and of d, and mean d. Thickness, not mean x: its 2 % would be 0.12 m.
 * **Ensembles** of at least 8 seeds (RSA packings). Each is stored as JSON under the
-  cache folder with the resolved scene, its hash, the solver's source fingerprint and the
-  provenance; a later report reuses an ensemble whose scene hash and fingerprint match
-  (``python -m verify report`` with the same code reuses them).
+  cache folder (and each run under ``members/``, so an interrupted study resumes run by
+  run) with the resolved scene, its hash, the code version and the provenance; a later
+  study or report reuses an ensemble whose scene hash matches and whose code version does
+  (:func:`reusable`: the same solver sources, or the same golden record). The scene hash
+  is taken over the values that differ from their defaults (:func:`canonical_scene`).
 
 ``study(size)``: quick (CI) is 100 particles for 0.2 s at E = 1000 and 10^4; medium the
 reference droplet (1000 particles) for 0.3 s at the same fields; full the reference scene
@@ -126,8 +128,55 @@ FIGURE_NAMES = tuple(f"{pop}:{key}" for pop in POPULATIONS for key, _ in FIGURES
 FIGURE_KINDS = tuple(kind for _ in POPULATIONS for _, kind in FIGURES)
 
 
+def canonical_scene(scene: solver.Scene) -> str:
+    """The scene's physics as text: every value that differs from its key's default, tables
+    present or not; the name and description left out. A key added later with a default
+    that keeps the old behaviour leaves the text (and so the stored ensembles) unchanged."""
+    import dataclasses
+
+    from solver.scene.tables import _TOP_DEFAULTS, TABLES
+
+    data = solver.scene.scene_to_dict(scene)
+    top = ("duration", "seed", "analysis")
+    lines = [f"{k} = {json.dumps(data[k])}" for k in top if data[k] != _TOP_DEFAULTS[k]]
+    for table, cls in TABLES.items():
+        if table not in data:
+            continue
+        fields = dataclasses.fields(cls)
+        defaults = {f.name: f.default for f in fields if f.default is not dataclasses.MISSING}
+        lines.append(f"[{table}]")
+        for key, value in data[table].items():
+            default = defaults.get(key, dataclasses.MISSING)
+            same = default is not dataclasses.MISSING and json.dumps(value) == json.dumps(
+                list(default) if isinstance(default, tuple) else default
+            )
+            if not same:
+                lines.append(f"{key} = {json.dumps(value)}")
+    return "\n".join(lines) + "\n"
+
+
 def _scene_hash(scene: solver.Scene) -> str:
-    return hashlib.sha256(scene.to_toml().encode()).hexdigest()[:16]
+    return hashlib.sha256(canonical_scene(scene).encode()).hexdigest()[:16]
+
+
+GOLDEN = Path(__file__).resolve().parents[2] / "tests" / "golden" / "golden.npz"
+
+
+def code_version() -> dict:
+    """What makes stored results reusable: the solver's source fingerprint and the hash of
+    the golden record (tests/golden/golden.npz, checked bit for bit in CI). Code whose
+    golden record is unchanged reproduces every golden row (impulse and soft cluster-impact
+    at several fields, every integrator and preset) to the last bit, so its ensembles are
+    the same; a change that alters any row re-records the file and retires the cache."""
+    golden = hashlib.sha256(GOLDEN.read_bytes()).hexdigest()[:16] if GOLDEN.is_file() else None
+    return {"source_fingerprint": source_fingerprint(), "golden_record": golden}
+
+
+def reusable(stored: dict, version: dict) -> bool:
+    """A stored ensemble or member made by the same code, or by code with the same golden record."""
+    if stored.get("source_fingerprint") == version["source_fingerprint"]:
+        return True
+    return version["golden_record"] is not None and stored.get("golden_record") == version["golden_record"]
 
 
 def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
@@ -138,10 +187,10 @@ def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
     import warnings
 
     scene_toml, member = job
-    fingerprint = source_fingerprint()
+    version = code_version()
     if member is not None and Path(member).is_file():
         stored = json.loads(Path(member).read_text())
-        if stored.get("source_fingerprint") == fingerprint:
+        if reusable(stored, version):
             return stored["values"], stored["cpu_seconds"], stored["status"]
     scene = solver.scene_from_toml(scene_toml)
     t0 = time.process_time()
@@ -153,7 +202,7 @@ def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
     if member is not None:
         Path(member).parent.mkdir(parents=True, exist_ok=True)
         record = {"values": values, "cpu_seconds": seconds, "status": res.status}
-        Path(member).write_text(json.dumps({**record, "source_fingerprint": fingerprint}, default=float))
+        Path(member).write_text(json.dumps({**record, **version}, default=float))
     return values, seconds, res.status
 
 
@@ -165,13 +214,13 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
     ``WORKERS`` > 1 runs the members in a process pool."""
     scenes = [solver.load_scene("cluster-impact", {**overrides, "seed": int(s)}) for s in seeds]
     key = hashlib.sha256("".join(_scene_hash(s) for s in scenes).encode()).hexdigest()[:20]
-    fingerprint = source_fingerprint()
+    version = code_version()
     path = None
     if cache is not None:
         path = Path(cache) / f"{key}.json"
         if path.is_file():
             stored = json.loads(path.read_text())
-            if stored.get("source_fingerprint") == fingerprint:
+            if reusable(stored, version):
                 stored["reused"] = True
                 return stored
     members_dir = Path(cache) / "members" if cache is not None else None
@@ -204,7 +253,7 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
         "completed": sum(s == "done" for s in statuses),
         "scene_hashes": [_scene_hash(s) for s in scenes],
         "scene_toml_first_seed": scenes[0].to_toml(),
-        "source_fingerprint": fingerprint,
+        **version,
         "provenance": provenance(),
         "reused": False,
     }
