@@ -387,3 +387,41 @@ def test_tree_potential_of_general_exponents():
     exact = nf.near_field_energy(R[0], R[1], R[2], A1, b1, A2, b2)
     got = tree.tree_potential(R[0], R[1], R[2], A1, b1, A2, b2, 0.3, 0.2, 16)
     assert got == pytest.approx(exact, rel=1e-4)
+
+
+_PLAIN = """
+import json, sys, numpy as np
+from solver.kernels import tree
+R = np.asarray(json.loads(sys.stdin.read()))
+F = np.zeros_like(R)
+tree.tree_forces(R[0], R[1], R[2], 0.5, 1.0, 0.25, 2.0, 0.6, 0.1, 4, F[0], F[1], F[2])
+G = np.zeros_like(R)
+tree.tree_forces(R[0], R[1], R[2], 0.5, 1.5, 0.25, 3.0, 0.6, 0.1, 4, G[0], G[1], G[2])
+U = tree.tree_potential(R[0], R[1], R[2], 0.5, 1.0, 0.25, 2.0, 0.6, 0.1, 4)
+print(json.dumps({"F": F.tolist(), "G": G.tolist(), "U": U}))
+"""
+
+
+def test_compiled_tree_equals_the_plain_python_tree():
+    """The tree kernels with NUMBA_DISABLE_JIT=1 (the readable Python they are written in)
+    give the compiled results to round-off (fastmath reassociates sums)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    R = cluster("packed", 150)
+    out = {}
+    for disable in ("0", "1"):
+        env = {**os.environ, "PYTHONPATH": str(root), "NUMBA_DISABLE_JIT": disable}
+        done = subprocess.run(
+            [sys.executable, "-c", _PLAIN], input=json.dumps(R.tolist()), capture_output=True,
+            text=True, env=env, check=True, timeout=600,
+        )  # fmt: skip
+        out[disable] = json.loads(done.stdout)
+    for key in ("F", "G"):
+        np.testing.assert_allclose(out["0"][key], out["1"][key], rtol=1e-9, atol=1e-12)
+    assert out["0"]["U"] == pytest.approx(out["1"]["U"], rel=1e-12)
+    assert np.abs(np.asarray(out["0"]["F"])).max() > 0
