@@ -34,25 +34,15 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
+from .io import put_array as _put  # chunked by rows, gzip-compressed
+
 VTKHDF_VERSION = (2, 0)
+
+
 #: the per-point datasets of a VTKHDF file (points, point data, vertex offsets and
 #: connectivity) are chunked by whole rows (1 MiB at most) and gzip-compressed after the
 #: shuffle filter, as ``solver/io.py`` writes run files: VTK's HDF5 (ParaView) and h5py
 #: read it without a plugin
-_CHUNK_BYTES = 2**20
-_COMPRESSION: dict = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
-
-
-def _put(group: h5py.Group, name: str, data) -> h5py.Dataset:
-    """``data`` as a chunked, compressed dataset (contiguous when empty)."""
-    data = np.asarray(data)
-    if data.ndim == 0 or data.size == 0:
-        return group.create_dataset(name, data=data)
-    row_bytes = max(data.itemsize * int(np.prod(data.shape[1:])), 1)
-    rows = max(1, min(data.shape[0], _CHUNK_BYTES // row_bytes))
-    return group.create_dataset(name, data=data, chunks=(rows, *data.shape[1:]), **_COMPRESSION)
-
-
 @dataclass
 class Frame:
     """One time step: time t (s), positions (n, 3) in m, point arrays by name ((n,) or (n, 3))."""

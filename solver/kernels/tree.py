@@ -255,6 +255,24 @@ def _gather(nm, nd, mlist, dlist, x, y, z, n, cx, cy, cz, q, M, P):
 
 
 @jit
+def _workspace(count, n):
+    """Buffers of the interaction lists: node indices, leaf ranges (2, count), the nodes'
+    moments (10, count) and the direct particles' positions (3, n)."""
+    return np.empty(count, np.int64), np.empty((2, count), np.int64), np.empty((10, count)), np.empty((3, n))
+
+
+@jit
+def _interactions(
+    leaf, xs, ys, zs, start, end, skip, n, cx, cy, cz, q, bmax, inv_theta, direct_within, mlist, dlist, M, P
+):
+    """The lists of one leaf, gathered contiguous: (accepted nodes in M, direct particles in P)."""
+    nm, nd = _lists(
+        leaf, xs, ys, zs, start, end, skip, n, cx, cy, cz, q, bmax, inv_theta, direct_within, mlist, dlist
+    )
+    return nm, _gather(nm, nd, mlist, dlist, xs, ys, zs, n, cx, cy, cz, q, M, P)
+
+
+@jit
 def _setup(x, y, z, leaf_size):
     order, codes = morton_order(x, y, z)
     xs = x[order]
@@ -427,19 +445,33 @@ def tree_forces(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_within, lea
     order, xs, ys, zs, count, start, end, skip, n, cx, cy, cz, q, bmax = _setup(x, y, z, leaf_size)
     b12 = beta1 == 1.0 and beta2 == 2.0
     inv_theta = 1.0 / theta
-    mlist = np.empty(count, np.int64)
-    dlist = np.empty((2, count), np.int64)
-    M = np.empty((10, count))
-    P = np.empty((3, x.shape[0]))
+    mlist, dlist, M, P = _workspace(count, x.shape[0])
     nodes_used = 0
     pairs_used = 0
     for leaf in range(count):
         if skip[leaf] != leaf + 1:
             continue
-        nm, nd = _lists(
-            leaf, xs, ys, zs, start, end, skip, n, cx, cy, cz, q, bmax, inv_theta, direct_within, mlist, dlist
+        nm, npart = _interactions(
+            leaf,
+            xs,
+            ys,
+            zs,
+            start,
+            end,
+            skip,
+            n,
+            cx,
+            cy,
+            cz,
+            q,
+            bmax,
+            inv_theta,
+            direct_within,
+            mlist,
+            dlist,
+            M,
+            P,
         )
-        npart = _gather(nm, nd, mlist, dlist, xs, ys, zs, n, cx, cy, cz, q, M, P)
         s = start[leaf]
         e = end[leaf]
         nodes_used += nm * (e - s)
@@ -460,18 +492,32 @@ def tree_potential(x, y, z, alpha1, beta1, alpha2, beta2, theta, direct_within, 
     order, xs, ys, zs, count, start, end, skip, n, cx, cy, cz, q, bmax = _setup(x, y, z, leaf_size)
     b12 = beta1 == 1.0 and beta2 == 2.0
     inv_theta = 1.0 / theta
-    mlist = np.empty(count, np.int64)
-    dlist = np.empty((2, count), np.int64)
-    M = np.empty((10, count))
-    P = np.empty((3, x.shape[0]))
+    mlist, dlist, M, P = _workspace(count, x.shape[0])
     total = 0.0
     for leaf in range(count):
         if skip[leaf] != leaf + 1:
             continue
-        nm, nd = _lists(
-            leaf, xs, ys, zs, start, end, skip, n, cx, cy, cz, q, bmax, inv_theta, direct_within, mlist, dlist
+        nm, npart = _interactions(
+            leaf,
+            xs,
+            ys,
+            zs,
+            start,
+            end,
+            skip,
+            n,
+            cx,
+            cy,
+            cz,
+            q,
+            bmax,
+            inv_theta,
+            direct_within,
+            mlist,
+            dlist,
+            M,
+            P,
         )
-        npart = _gather(nm, nd, mlist, dlist, xs, ys, zs, n, cx, cy, cz, q, M, P)
         s = start[leaf]
         e = end[leaf]
         if b12:
