@@ -102,3 +102,17 @@ def test_stored_results_are_reused_for_the_same_sources_or_the_same_golden_recor
     assert ref.reusable({"source_fingerprint": "old", "golden_record": now["golden_record"]}, now)
     assert not ref.reusable({"source_fingerprint": "old", "golden_record": "other"}, now)
     assert not ref.reusable({"source_fingerprint": "old"}, now)
+
+
+def test_the_report_case_shows_the_convergence_search_and_the_provenance(monkeypatch):
+    from verify.cases import cluster_ensemble
+
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 2.0 * m))
+    case = cluster_ensemble.run(quick=True)
+    notes = "\n".join(case.notes)
+    assert "convergence at E=1000 B=0, max_overlap 0.05" in notes and "converged" in notes
+    assert notes.count("reference ensemble") == len(ref.fields("quick"))
+    line = cluster_ensemble.provenance_line(
+        {"key": "k", "reused": True, "completed": 8, "provenance": {"git_commit": "655b824abc", "host": "h"}}
+    )
+    assert "reused from the cache" in line and "655b824abc" in line

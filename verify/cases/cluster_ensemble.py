@@ -85,4 +85,29 @@ def run(quick: bool = True, overrides: dict | None = None, cache: Path | None = 
             f"{k} {v['score']:.2f} ({v['cpu_seconds_per_run']:.2f} s)" for k, v in f["settings"].items()
         )
         cr.notes.append(f"E={f['E']:g} B={f['B']:g}: score (CPU s/run): {scores}")
+    for f in out["fields"]:
+        for t in f["reference"]["tried"]:
+            cr.notes.append(
+                f"convergence at E={f['E']:g} B={f['B']:g}, max_overlap {t['max_overlap']:g}: "
+                f"sub-step halved "
+                f"{t['substep_halved']['score']:.2f} ({t['substep_halved']['worst']}), stiffness x4 "
+                f"{t['stiffness_4x']['score']:.2f} ({t['stiffness_4x']['worst']})"
+                + (" - converged" if t["converged"] else "")
+            )
+    for f in out["fields"]:
+        cr.notes.append(
+            f"E={f['E']:g} B={f['B']:g}: reference ensemble {provenance_line(f['reference_ensemble'])}"
+        )
     return cr
+
+
+def provenance_line(ens: dict) -> str:
+    """Where a stored ensemble came from: reused or computed now, its code and its run."""
+    prov = ens.get("provenance", {})
+    how = "reused from the cache" if ens.get("reused") else "computed in this run"
+    return (
+        f"{ens.get('key', '?')}: {how}; {ens.get('completed', '?')} runs done; made by solver "
+        f"{prov.get('package_version', '?')} at commit {str(prov.get('git_commit', '?'))[:10]} "
+        f"(sources {ens.get('source_fingerprint', '?')}, golden record {ens.get('golden_record', '-')}) "
+        f"on {prov.get('host', '?')} at {prov.get('created', '?')}"
+    )
