@@ -23,6 +23,7 @@ the sub-step is capped so that no particle moves more than 2.5 % of the skin in 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
@@ -51,6 +52,19 @@ def reference_stiffness(scene: Scene) -> tuple[float, float, float]:
         v_ref = max(max(speeds), 1.0)
     k_n = c.stiffness if c.stiffness > 0.0 else laws.stiffness_for_overlap(m_eff, v_ref, c.max_overlap * a)
     return k_n, v_ref, m_eff
+
+
+@functools.lru_cache(maxsize=16)
+def zeta_table(e_low: float, e_high: float) -> np.ndarray:
+    """The damping ratio of the clipped model (``laws.soft.damping_ratio``) sampled at 2049
+    restitutions from e_low to e_high (one sample when they are equal). The bisections cost
+    about 0.4 s, so a process that runs many scenes of one law (a study, a sweep rank)
+    computes the table once; it is returned read-only."""
+    samples = 1 if e_high <= e_low else 2049
+    grid = np.linspace(e_low, e_high, samples)
+    table = np.array([laws.damping_ratio(max(e, 1e-6)) for e in grid])
+    table.flags.writeable = False
+    return table
 
 
 class SoftContacts:
@@ -84,9 +98,7 @@ class SoftContacts:
         rest = self.restitution
         self.e_low = min(rest.e_min, rest.e0) if not rest.constant else rest.e0
         self.e_high = max(rest.e0, rest.e_min)
-        samples = 1 if self.e_high <= self.e_low else 2049
-        grid = np.linspace(self.e_low, self.e_high, samples)
-        self.zeta_table = np.array([laws.damping_ratio(max(e, 1e-6)) for e in grid])
+        self.zeta_table = zeta_table(self.e_low, self.e_high)
         self.keys = np.zeros(0, np.int64)
         self._empty(state)
         self.rebuild(state)
