@@ -300,14 +300,14 @@ def main(argv: list[str] | None = None) -> int:
         f"{jit['cached_start_s']:.2f} s and compiles {jit['cached_cache_misses']} functions"
     )
     if tree is not None:
-        from .bench_tree import table
+        from .bench_tree import _num, table
 
         print("near-field force evaluation, direct against the tree (CPU s, one thread):")
         for line in table(tree):
             print("  " + line)
         cross = tree["tree_crossover_n"]
         print(
-            f"  slopes: tree {tree['tree_slope']:.2f}, direct {tree['direct_slope']:.2f}; crossover "
+            f"  slopes: tree {_num(tree['tree_slope'])}, direct {_num(tree['direct_slope'])}; crossover "
             + (f"N ~ {cross:.0f}" if cross else "none found")
         )
     return 0

@@ -233,6 +233,11 @@ def _line(r: dict) -> str:
     return text
 
 
+def _num(value) -> str:
+    """A slope or similar figure, or "-" where there were too few sizes to measure it."""
+    return "-" if value is None else f"{value:.2f}"
+
+
 def table(res: dict) -> list[str]:
     """The result as text lines (the README's table)."""
     lines = [
@@ -270,8 +275,8 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     cross = res["tree_crossover_n"]
     print(
-        f"slopes (log t / log N): tree {res['tree_slope']:.2f} (N >= 10^4), direct "
-        f"{res['direct_slope']:.2f}; crossover " + (f"N ~ {cross:.0f}" if cross else "none found")
+        f"slopes (log t / log N): tree {_num(res['tree_slope'])} (N >= 10^4), direct "
+        f"{_num(res['direct_slope'])}; crossover " + (f"N ~ {cross:.0f}" if cross else "none found")
     )
     return 0
 

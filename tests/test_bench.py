@@ -80,3 +80,11 @@ def test_tree_crossover_interpolates_where_the_tree_becomes_faster():
     # log(t/d) goes from log 2 to log 1/4: zero at a third of the way in log N
     assert crossover(rows) == pytest.approx(1000 * 4 ** (1 / 3))
     assert crossover(rows[:1]) is None
+
+
+def test_tree_benchmark_command_prints_its_table_with_too_few_sizes_for_a_slope(capsys):
+    from solver import bench_tree
+
+    assert bench_tree.main(["--max-n", "1000", "--rebound-max-n", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "| 1,000 |" in out and "tree - (N >= 10^4)" in out
