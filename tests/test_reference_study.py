@@ -116,3 +116,15 @@ def test_the_report_case_shows_the_convergence_search_and_the_provenance(monkeyp
         {"key": "k", "reused": True, "completed": 8, "provenance": {"git_commit": "655b824abc", "host": "h"}}
     )
     assert "reused from the cache" in line and "655b824abc" in line
+
+
+def test_a_figure_absent_in_both_ensembles_agrees_and_absent_in_one_does_not():
+    k = ref.FIGURE_NAMES.index("deposited:mean_d")
+    none = fake(1.0)
+    none["mean"][k] = math.nan
+    none["se"][k] = math.nan
+    assert ref.compare(none, dict(none), 0.02)["passed"]
+    got = ref.compare(none, fake(1.0), 0.02)
+    assert not got["passed"] and got["worst"] == "deposited:mean_d"
+    none["mean"][k] = None  # as JSON may store it
+    assert ref.compare(none, dict(none), 0.02)["passed"]

@@ -36,6 +36,7 @@ import hashlib
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -240,14 +241,19 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
     statuses = [m[2] for m in members]
     v = np.asarray(values, float)
     count = np.maximum(np.sum(np.isfinite(v), axis=0), 1)
+    with warnings.catch_warnings():
+        # a figure no run has (nothing deposited) is NaN on purpose; compare() handles it
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(v, axis=0).tolist()
+        se = (np.nanstd(v, axis=0, ddof=1) / np.sqrt(count)).tolist()
     out = {
         "key": key,
         "overrides": overrides,
         "seeds": list(seeds),
         "figures": list(FIGURE_NAMES),
         "values": v.tolist(),
-        "mean": np.nanmean(v, axis=0).tolist(),
-        "se": (np.nanstd(v, axis=0, ddof=1) / np.sqrt(count)).tolist(),
+        "mean": mean,
+        "se": se,
         "cpu_seconds_per_run": float(np.median(seconds)),
         "statuses": statuses,
         "completed": sum(s == "done" for s in statuses),
@@ -269,19 +275,27 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
 
 
 def compare(a: dict, ref: dict, rel: float) -> dict:
-    """Per figure: difference, allowed (max(2 combined SE, rel |ref|, floor)), score."""
+    """Per figure: difference, allowed (max(2 combined SE, rel |ref|, floor)), score.
+
+    A figure that no run of either ensemble has (the deposited population where nothing
+    deposits, e.g. at E = 0) agrees (score 0); one that only one of them has does not (inf).
+    """
     per = {}
     for k, name in enumerate(FIGURE_NAMES):
-        ma, mr = a["mean"][k], ref["mean"][k]
-        se = math.hypot(a["se"][k], ref["se"][k]) if math.isfinite(a["se"][k] + ref["se"][k]) else 0.0
-        allowed = max(2.0 * se, rel * abs(mr), FLOORS[FIGURE_KINDS[k]])
-        diff = ma - mr
+        ma, mr = _number(a["mean"][k]), _number(ref["mean"][k])
+        sa, sr = _number(a["se"][k]), _number(ref["se"][k])
+        se = math.hypot(sa, sr) if math.isfinite(sa + sr) else 0.0
+        floor = FLOORS[FIGURE_KINDS[k]]
+        allowed = max(2.0 * se, rel * abs(mr), floor) if math.isfinite(mr) else floor
+        absent = not math.isfinite(ma) and not math.isfinite(mr)
+        diff = 0.0 if absent else ma - mr
         per[name] = {
             "difference": diff,
             "allowed": allowed,
             "reference": mr,
             "mean": ma,
             "score": abs(diff) / allowed if math.isfinite(diff) else math.inf,
+            "absent_in_both": absent,
         }
     worst = max(per, key=lambda n: per[n]["score"])
     return {
@@ -290,6 +304,11 @@ def compare(a: dict, ref: dict, rel: float) -> dict:
         "worst": worst,
         "passed": bool(per[worst]["score"] <= 1.0),
     }
+
+
+def _number(value) -> float:
+    """A stored figure as a float (None, as JSON may write a missing one, is NaN)."""
+    return math.nan if value is None else float(value)
 
 
 # --------------------------------------------------------------------------- the study
