@@ -185,7 +185,6 @@ def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
     ``job`` is (scene TOML, member file or None). A member file written by the same code
     (source fingerprint) is read instead of running, so an interrupted study resumes run by
     run."""
-    import warnings
 
     scene_toml, member = job
     version = code_version()
