@@ -183,9 +183,8 @@ def reusable(stored: dict, version: dict) -> bool:
 def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
     """One member of an ensemble (a top-level function, so a process pool can run it);
     ``job`` is (scene TOML, member file or None). A member file written by the same code
-    (source fingerprint) is read instead of running, so an interrupted study resumes run by
-    run."""
-
+    version (:func:`reusable`) is read instead of running, so an interrupted study resumes
+    run by run."""
     scene_toml, member = job
     version = code_version()
     if member is not None and Path(member).is_file():
