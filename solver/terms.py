@@ -3,10 +3,11 @@ names, the smooth force sum and the energy ledger.
 
 Each :class:`Term` says when a scene switches it on (``enabled``), how to build its
 force for a particle set (``build``: a function ``force(R, V, mask, F)`` that ADDS the
-term's force (3, N) in N into F), its stored energy (``energy``, J; a built force with
-an ``energy(state)`` method of its own, the near field's, is booked by that instead) and
-the ledger column that energy is booked under. Contact terms carry no smooth force (the contact
-model handles them); the magnetic term stores no energy (it does no work).
+term's force (3, N) in N into F), its stored energy (``energy``, J; or, as the near
+field does, a built force with an ``energy(state)`` method of its own, computed by the
+same method as its force) and the ledger column that energy is booked under. Contact
+terms carry no smooth force (the contact model handles them); the magnetic term stores
+no energy (it does no work).
 
 The order of :data:`TERMS` is the order of the force sum
 F = F^nf (+ augmentation) + F^spring + q E + q v x B + F^penalty, and it is part of the
@@ -45,13 +46,6 @@ def _pair_force(scene: Scene, state: State) -> Force:
     # direct or tree, resolved once per particle set (solver/near_field.py); the returned
     # force carries its own energy (the same method), which the ledger uses
     return near_field_force(scene, state)
-
-
-def _pair_energy(scene: Scene, state: State) -> float:
-    """The exact pair energy (J); the force model books the built force's own instead."""
-    law = scene.near_field
-    R = state.R
-    return float(nf.near_field_energy(R[0], R[1], R[2], law.alpha1, law.beta1, law.alpha2, law.beta2))
 
 
 def _augment_force(scene: Scene, state: State) -> Force:
@@ -157,7 +151,8 @@ def _soft(scene: Scene) -> bool:
 
 
 TERMS: tuple[Term, ...] = (
-    Term("near_field", lambda s: s.near_field is not None, _pair_force, _pair_energy, "near_field"),
+    # its energy is the built force's own (solver/near_field.py: by the same method)
+    Term("near_field", lambda s: s.near_field is not None, _pair_force, None, "near_field"),
     Term(
         "near_field_augment",
         lambda s: s.near_field is not None and s.near_field.augment_alpha != 0.0,
