@@ -74,13 +74,58 @@ def test_study_carries_the_stiffest_reference_to_every_field_and_picks_the_cheap
     for f in out["fields"]:
         assert set(f["settings"]) == set(ref.settings(False)) | {"soft reference"}
         assert not f["settings"]["impulse dt_max/16"]["accurate"]  # 1.5 against ~1.005
-    # every soft setting agrees with this flat model; the cheapest fixed one wins (10 %, t_c/40:
-    # cost 10 / sqrt(0.1) / 0.025 against 2.5 % and 3.5 % at t_c/20)
+    # every soft setting agrees with this flat model; the cheapest one wins, the settings
+    # relative to the reference included (its stiffness is the same at every field)
     costs = {
-        name: out["fields"][0]["settings"][name]["cpu_seconds_per_run"]
-        for name in ("soft 2.5 %, t_c/20", "soft 3.5 %, t_c/20", "soft (setting 'soft': 10 %)")
+        name: entry["cpu_seconds_per_run"]
+        for name, entry in out["fields"][0]["settings"].items()
+        if name.startswith("soft")
     }
     assert out["cheapest_accurate"]["setting"] == min(costs, key=costs.get)
+    assert out["cheapest_accurate"]["setting"] == "soft 4x softer than the reference"
+
+
+def test_the_reference_itself_is_the_default_when_nothing_cheaper_is_accurate(monkeypatch):
+    # d = 1 + 80 m^2: converges at 1.25 % (against 0.625 %: 0.0094 < 1 %); 2.5 % is off by
+    # 0.0375 (> 2 %), and every softer setting by more
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 80.0 * m * m))
+    out = ref.study("full", cache=None, log=lambda m: None)
+    assert out["reference_max_overlap"] == 0.0125 and out["reference_converged"]
+    assert out["cheapest_accurate"]["setting"] == "soft reference"
+
+
+def test_a_population_present_in_few_runs_of_both_is_sparse_and_not_scored():
+    # the B case: a few spheres touch the wall in one seed of eight in one ensemble, none in
+    # the other; the deposited population's mean d exists in 1 and 0 runs
+    k = ref.FIGURE_NAMES.index("deposited:mean_d")
+    values = [[1.0] * N for _ in range(8)]
+    few = {"values": [row[:] for row in values], "completed": 8}
+    for row in few["values"]:
+        row[k] = math.nan
+    few["values"][6][k] = 0.05
+    none = {"values": [row[:] for row in few["values"]], "completed": 8}
+    none["values"][6][k] = math.nan
+    for ens in (few, none):
+        ens["mean"] = [1.0] * N
+        ens["se"] = [0.001] * N
+    few["mean"][k], few["se"][k] = 0.05, math.nan
+    none["mean"][k], none["se"][k] = math.nan, math.nan
+    got = ref.compare(few, none, 0.02)
+    assert got["passed"] and got["per_figure"]["deposited:mean_d"]["sparse"]
+    assert got["per_figure"]["deposited:mean_d"]["runs_with_figure"] == [1, 0]
+    # present in five runs of one and one run of the other: the populations disagree
+    for row in few["values"][:4]:
+        row[k] = 0.05
+    got = ref.compare(few, none, 0.02)
+    assert not got["passed"] and got["worst"] == "deposited:mean_d"
+    # present in most runs of both: scored as usual
+    for ens in (few, none):
+        for row in ens["values"][:5]:
+            row[k] = 0.05
+    none["mean"][k] = few["mean"][k] = 0.05
+    none["se"][k] = few["se"][k] = 0.001
+    assert not ref.compare(few, none, 0.02)["per_figure"]["deposited:mean_d"]["sparse"]
+    assert ref.compare(few, none, 0.02)["passed"]
 
 
 def test_canonical_scene_ignores_defaults_names_and_descriptions():

@@ -91,20 +91,21 @@ def base_overrides(size, E: float, B: float = 0.0) -> dict:
 def settings(quick) -> dict[str, dict | str]:
     """The settings judged against the reference (label -> overrides, or a marker for a
     soft setting relative to the reference's stiffness), in the order they are run: the
-    soft candidates for the default first (they decide it), the impulse model after."""
+    soft candidates that may decide the default first, then the impulse model, then the
+    settings only charted (they cannot be cheaper and accurate where a stiffer one is not)."""
     impulse = load_setting("impulse")
     free = {**impulse, **load_setting("no-step-limits")}
     return {
         "preset default": {},
         "soft 2.5 %, t_c/20": soft(0.025, 0.05),
-        "soft 3.5 %, t_c/20": soft(0.035, 0.05),
         "soft 2x softer than the reference": "softer2",
         "soft (setting 'soft': 10 %)": load_setting("soft"),
-        "soft 4x softer than the reference": "softer4",
         "impulse, step limits": impulse,
         "impulse, no step limits": free,
         "paper-literal": {**impulse, **load_setting("paper-literal"), "integrator.max_rejections": 200},
         "impulse dt_max/4": {**free, "integrator.dt_max": DT_MAX / 4, "integrator.dt0": DT_MAX / 4},
+        "soft 4x softer than the reference": "softer4",
+        "soft 3.5 %, t_c/20": soft(0.035, 0.05),
         "impulse dt_max/16": {**free, "integrator.dt_max": DT_MAX / 16, "integrator.dt0": DT_MAX / 16},
     }
 
@@ -272,28 +273,57 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
     return out
 
 
+def present(ens: dict) -> list[int]:
+    """Per figure: in how many runs of ``ens`` it exists (a population's figures do not
+    exist in a run where the population is empty). Synthetic ensembles without ``values``
+    count every run where the mean is finite."""
+    if "values" in ens:
+        v = np.asarray(ens["values"], float).reshape(-1, len(FIGURE_NAMES))
+        return np.sum(np.isfinite(v), axis=0).astype(int).tolist()
+    runs = int(ens.get("completed", len(SEEDS)))
+    return [runs if math.isfinite(_number(m)) else 0 for m in ens["mean"]]
+
+
 def compare(a: dict, ref: dict, rel: float) -> dict:
     """Per figure: difference, allowed (max(2 combined SE, rel |ref|, floor)), score.
 
-    A figure that no run of either ensemble has (the deposited population where nothing
-    deposits, e.g. at E = 0) agrees (score 0); one that only one of them has does not (inf).
+    A population's figure (all but its ``deposition_fraction``, which is defined, 0, in
+    every run) exists only in the runs where the population is not empty. It is scored
+    where both ensembles have it in at least half their runs. Where both have it in fewer
+    (nothing deposits at E = 0; a few wall-touching spheres in one seed of eight in the B
+    case) it is *sparse*: not scored, since a mean over one or two runs has no standard
+    error, and whether the population exists at all is judged by its
+    ``deposition_fraction``. Where one ensemble has it in most runs and the other in
+    fewer than half, the two disagree (inf).
     """
     per = {}
+    have_a, have_ref = present(a), present(ref)
+    runs_a = max(int(a.get("completed", len(SEEDS))), 1)
+    runs_ref = max(int(ref.get("completed", len(SEEDS))), 1)
     for k, name in enumerate(FIGURE_NAMES):
         ma, mr = _number(a["mean"][k]), _number(ref["mean"][k])
         sa, sr = _number(a["se"][k]), _number(ref["se"][k])
         se = math.hypot(sa, sr) if math.isfinite(sa + sr) else 0.0
         floor = FLOORS[FIGURE_KINDS[k]]
         allowed = max(2.0 * se, rel * abs(mr), floor) if math.isfinite(mr) else floor
-        absent = not math.isfinite(ma) and not math.isfinite(mr)
-        diff = 0.0 if absent else ma - mr
+        enough_a = 2 * have_a[k] >= runs_a and math.isfinite(ma)
+        enough_ref = 2 * have_ref[k] >= runs_ref and math.isfinite(mr)
+        sparse = not enough_a and not enough_ref
+        if sparse:
+            diff = 0.0
+        elif enough_a and enough_ref:
+            diff = ma - mr
+        else:
+            diff = math.inf
         per[name] = {
             "difference": diff,
             "allowed": allowed,
             "reference": mr,
             "mean": ma,
             "score": abs(diff) / allowed if math.isfinite(diff) else math.inf,
-            "absent_in_both": absent,
+            "runs_with_figure": [have_a[k], have_ref[k]],
+            "sparse": sparse,
+            "absent_in_both": not math.isfinite(ma) and not math.isfinite(mr),
         }
     worst = max(per, key=lambda n: per[n]["score"])
     return {
@@ -446,14 +476,20 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
 
 
 def cheapest_accurate(out: dict) -> dict:
-    """The cheapest fixed setting accurate at every field (summed CPU seconds), or None;
-    the settings defined relative to each field's reference are not candidates."""
+    """The cheapest fixed setting accurate at every field (summed CPU seconds), or None.
+
+    A candidate has the same overrides at every field: the settings relative to the
+    reference qualify since the reference's stiffness is the same at every field, and the
+    reference itself qualifies (accurate by its convergence), so it is the answer when
+    nothing cheaper is accurate everywhere."""
     names = out["fields"][0]["settings"].keys() if out["fields"] else []
     best, cost = None, math.inf
     for name in names:
-        if "than the reference" in name or name == "soft reference":
-            continue  # not one setting: its stiffness follows each field's reference
         rows = [f["settings"][name] for f in out["fields"]]
+        if any(r.get("overrides") != rows[0].get("overrides") for r in rows):
+            continue  # not one setting: it differs from field to field
+        if name == "soft reference" and not out.get("reference_converged", True):
+            continue
         if all(r["accurate"] for r in rows):
             c = sum(r["cpu_seconds_per_run"] for r in rows)
             if c < cost:
