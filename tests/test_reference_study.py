@@ -32,14 +32,17 @@ def test_compare_allows_two_combined_standard_errors_or_the_relative_bound():
     assert got["passed"] and a["se"][0] == 0.003
 
 
-def _model(true_d_at):
-    """An ensemble function whose mean d depends on the stiffness only: true_d_at(m)."""
+def _model(true_d_at, coarse_substep_error=0.0):
+    """An ensemble function whose mean d depends on the stiffness, true_d_at(m), and on
+    sub-steps coarser than t_c/40 by ``coarse_substep_error`` per unit of the fraction."""
 
     def ensemble(overrides, seeds=ref.SEEDS, cache=None, log=None):
         m = overrides.get("contact.max_overlap")
         if overrides.get("contact.model") == "soft" and m is not None:
-            cost = 10.0 / m**0.5 / overrides["contact.substep_fraction"]
-            return fake(true_d_at(m), cpu=cost)
+            fraction = overrides["contact.substep_fraction"]
+            cost = 10.0 / m**0.5 / fraction
+            error = coarse_substep_error * max(fraction - 0.025, 0.0)
+            return fake(true_d_at(m) + error, cpu=cost)
         return fake(1.5, cpu=1.0)  # an impulse setting: far off, cheap
 
     return ensemble
@@ -87,8 +90,8 @@ def test_study_carries_the_stiffest_reference_to_every_field_and_picks_the_cheap
 
 def test_the_reference_itself_is_the_default_when_nothing_cheaper_is_accurate(monkeypatch):
     # d = 1 + 80 m^2: converges at 1.25 % (against 0.625 %: 0.0094 < 1 %); 2.5 % is off by
-    # 0.0375 (> 2 %), and every softer setting by more
-    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 80.0 * m * m))
+    # 0.0375 (> 2 %), and every softer setting by more; sub-steps of t_c/20 add 0.025
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 80.0 * m * m, 1.0))
     out = ref.study("full", cache=None, log=lambda m: None)
     assert out["reference_max_overlap"] == 0.0125 and out["reference_converged"]
     assert out["cheapest_accurate"]["setting"] == "soft reference"

@@ -98,6 +98,7 @@ def settings(quick) -> dict[str, dict | str]:
     return {
         "preset default": {},
         "soft 2.5 %, t_c/20": soft(0.025, 0.05),
+        "soft 1.25 %, t_c/20": soft(0.0125, 0.05),
         "soft 2x softer than the reference": "softer2",
         "soft (setting 'soft': 10 %)": load_setting("soft"),
         "impulse, step limits": impulse,
