@@ -34,6 +34,8 @@ _CLUSTER_200 = {
     "output.d_tar": 1.2,
 }
 _PAPER_LITERAL = solver.load_setting("paper-literal")
+#: the soft rows froze the preset's first soft default (10 %, t_c/40), the setting ``soft``
+_SOFT_10 = solver.load_setting("soft")
 
 #: name -> (preset, overrides)
 CASES: dict[str, tuple[str, dict]] = {
@@ -61,6 +63,7 @@ CASES: dict[str, tuple[str, dict]] = {
     "cluster200-soft-E1000": (
         "cluster-impact",
         {
+            **_SOFT_10,
             "particles.count": 200,
             "particles.sphere_radius": 0.6,
             "duration": 0.1,
@@ -71,6 +74,7 @@ CASES: dict[str, tuple[str, dict]] = {
     "cluster200-soft-E1e4-B100": (
         "cluster-impact",
         {
+            **_SOFT_10,
             "particles.count": 200,
             "particles.sphere_radius": 0.6,
             "duration": 0.08,
