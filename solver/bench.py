@@ -4,16 +4,16 @@
 
 1. the near-field kernel at N = 1000 and 4000 in ns per ordered pair, with REBOUND's C
    direct summation and a NumPy broadcast measured in the same run (``bench_kernels``);
-2. the whole ``cluster-impact`` scene (E = (1000, 0, 0), 1 s; 0.2 s with ``--quick``) for
-   the default integrator and for the paper's scheme taken literally: wall time, accepted
+2. the whole ``cluster-impact`` scene (E = (1000, 0, 0), 1 s; 0.2 s with ``--quick``) with
+   the preset's default (the accurate setting), the impulse model at dt_max (setting
+   ``impulse``) and the paper's scheme taken literally: wall and CPU time, accepted
    and rejected steps, iterations, force evaluations and the split of the time (near-field
    kernel, contact detection, contact solve, the rest);
 3. the JIT cost: a first process with an empty numba cache (cold compile) and a second one
    with the cache warm (it must compile nothing), each minus a process that only imports
    numpy, numba and h5py;
 4. soft contacts: the sub-step on a loaded 1000-particle block (ns per particle per
-   sub-step), LIGGGHTS on the same deposit where it is installed, and cluster-impact with
-   the named setting ``soft`` (wall time and split);
+   sub-step), LIGGGHTS on the same deposit where it is installed;
 5. the near-field force evaluation from N = 10^3 to 10^6, direct sum against the tree at
    the theta of a 1e-3 median error, with REBOUND's tree gravity at equal error
    (``bench_tree``; ``--tree-max-n`` bounds it).
@@ -37,6 +37,8 @@ from .scene import load_setting
 
 #: the paper's scheme taken literally (docs/model.md §3 and 4): the named setting
 PAPER_LITERAL = load_setting("paper-literal")
+#: the impulse model at dt_max with its step limits (the named setting)
+IMPULSE = load_setting("impulse")
 
 _WARM_CODE = """
 import time
@@ -100,14 +102,15 @@ def scene_benchmark(duration: float, overrides: dict | None = None) -> dict:
     )
     # warm the kernels of this setting (compile or load from the cache) outside the timing
     solver.run(scene.replace(**{"duration": 0.002}))
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     result = solver.run(scene)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     t = result.timing
     return {
         "status": result.status,
         "message": result.message,
         "wall_s": wall,
+        "cpu_s": cpu,
         "accepted": result.steps["accepted"],
         "rejected": result.steps["rejected"],
         "iterations": result.steps["iterations"],
@@ -188,13 +191,6 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
     }
 
 
-def accurate_scene_benchmark(duration: float) -> dict:
-    """cluster-impact at E = 1000 with the named setting ``soft`` (the candidate accurate
-    default): wall time and its split."""
-    out = scene_benchmark(duration, load_setting("soft"))
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m solver.bench", description=__doc__.split("\n")[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -209,10 +205,11 @@ def main(argv: list[str] | None = None) -> int:
     set_threads(1)
     duration = 0.2 if args.quick else 1.0
     kernels = kernel_benchmark(sizes=(1000, 4000))
+    # the preset's default is the accurate setting (README "Which setting for which scene")
     default = scene_benchmark(duration)
+    impulse = scene_benchmark(duration, IMPULSE)
     paper = None if args.skip_paper else scene_benchmark(duration, PAPER_LITERAL)
     substep = None if args.skip_soft else contact_substep_benchmark()
-    accurate = None if args.skip_soft else accurate_scene_benchmark(duration)
     liggghts = None if args.skip_soft else _liggghts_ns()
     jit = jit_cost()
     tree = None
@@ -230,12 +227,14 @@ def main(argv: list[str] | None = None) -> int:
         "scene_wall_s": default["wall_s"],
         "scene_outside_kernel_fraction": default["outside_kernel_fraction"],
         "scene_default": default,
+        "scene_impulse": impulse,
         "scene_paper_literal": paper,
         "paper_over_default": None if paper is None else paper["wall_s"] / default["wall_s"],
+        "impulse_over_default": impulse["wall_s"] / default["wall_s"],
         "contact_substep": substep,
         "contact_substep_ns_per_particle": None if substep is None else substep["ns_per_particle_substep"],
-        "scene_soft": accurate,
-        "accurate_scene_wall_s": None if accurate is None else accurate["wall_s"],
+        "accurate_scene_wall_s": default["wall_s"],
+        "accurate_scene_cpu_s": default["cpu_s"],
         "liggghts_ns_per_particle_step": liggghts,
         "cached_start_s": jit["cached_start_s"],
         "jit": jit,
@@ -258,31 +257,27 @@ def main(argv: list[str] | None = None) -> int:
             f"({row['rebound_ns_per_pair'] / row['kernel_ns_per_pair']:.1f}x)"
             f"   NumPy {numpy_txt}"
         )
-    print(f"cluster-impact, E = (1000, 0, 0), {duration:g} s simulated:")
-    for label, row in (("default", default), ("paper-literal", paper)):
+    print(f"cluster-impact, E = (1000, 0, 0), {duration:g} s simulated (one core):")
+    for label, row in (("default", default), ("impulse", impulse), ("paper-literal", paper)):
         if row is None:
             continue
         print(
-            f"  {label:13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  steps {row['accepted']} "
-            f"accepted / {row['rejected']} rejected, {row['iterations_per_attempt']:.2f} iterations "
-            f"per attempt, {row['force_evaluations']} force evaluations"
+            f"  {label:13s} {row['status']:7s} wall {row['wall_s']:7.2f} s (CPU {row['cpu_s']:.2f} s)  "
+            f"steps {row['accepted']} accepted / {row['rejected']} rejected, "
+            f"{row['force_evaluations']} force evaluations"
         )
         print(
-            f"  {'':13s} time: kernel {row['near_field_kernel_s']:.2f} s, detection "
-            f"{row['contact_detection_s']:.2f} s, contact solve {row['contact_solve_s']:.2f} s, rest "
-            f"{row['rest_s']:.2f} s ({100 * row['outside_kernel_fraction']:.0f} % outside the kernel); "
+            f"  {'':13s} time: near field {row['near_field_kernel_s']:.2f} s, contact detection "
+            f"(neighbour list) {row['contact_detection_s']:.2f} s, contacts (sub-steps) "
+            f"{row['contact_solve_s']:.2f} s, rest {row['rest_s']:.2f} s; "
             f"overlap max {row['max_pair_overlap']:.3g}, final {row['final_max_pair_overlap']:.3g} radii"
         )
-    if paper is not None:
-        print(f"  paper-literal / default wall time: {out['paper_over_default']:.2f}")
-    if accurate is not None:
-        row = accurate
-        print(
-            f"  {'soft':13s} {row['status']:7s} wall {row['wall_s']:7.2f} s  outer steps {row['accepted']}; "
-            f"time: kernel {row['near_field_kernel_s']:.2f} s, "
-            f"neighbour list {row['contact_detection_s']:.2f} s, "
-            f"contact sub-steps {row['contact_solve_s']:.2f} s, rest {row['rest_s']:.2f} s"
-        )
+    print(
+        "  wall time over the default's: impulse "
+        f"{out['impulse_over_default']:.2f}"
+        + ("" if paper is None else f", paper-literal {out['paper_over_default']:.2f}")
+        + " (neither is accurate: README 'Which setting for which scene')"
+    )
     if substep is not None:
         print(
             f"soft contact sub-step, {substep['particles']} particles, "

@@ -29,6 +29,7 @@ def test_scene_benchmark_default_and_paper_literal_run():
         parts = [out[k] for k in ("near_field_kernel_s", "contact_detection_s", "contact_solve_s", "rest_s")]
         assert all(p >= 0 for p in parts) and sum(parts) <= out["wall_s"]
         assert out["near_field_kernel_s"] > 0 and out["force_evaluations"] >= out["accepted"]
+        assert 0 < out["cpu_s"] <= 2 * out["wall_s"] + 0.1  # one thread: CPU time ~ wall time
 
 
 def test_replay_equal_costs_static_is_perfect_and_dynamic_pays_the_dispatch():
