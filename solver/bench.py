@@ -138,7 +138,7 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
     layer over k_n, so the block stays together) and pressed on the wall by q E = 10^4 N:
     six contacts per interior particle (the issue asks for about 6), at the stiffness of
     1 % overlap at 50 m/s and its sub-step (t_c / 40). Median of ``repeats`` timings of
-    200 sub-steps each.
+    200 sub-steps each, in CPU time of the one thread (the wall time is reported beside).
     """
     import numpy as np
 
@@ -174,20 +174,24 @@ def contact_substep_benchmark(side: int = 10, repeats: int = 5) -> dict:
     R, V = state.R.copy(), state.V.copy()
     model.advance(state, R, V, 10 * model.substep)  # compile or load, and settle the first forces
     contacts = (2 * int(np.count_nonzero(model.p_active)) + int(np.count_nonzero(model.w_active))) / n
-    times = []
+    times, cpu_times = [], []
     for _ in range(repeats):
         R, V = state.R.copy(), state.V.copy()
         before = model.substeps_done
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.advance(state, R, V, 200 * model.substep)
-        times.append((time.perf_counter() - t0) / (model.substeps_done - before) / n * 1e9)
+        per = (model.substeps_done - before) * n / 1e9
+        times.append((time.perf_counter() - t0) / per)
+        cpu_times.append((time.process_time() - c0) / per)
     return {
         "particles": n,
         "contacts_per_particle": contacts,
         "substep_s": model.substep,
         "stiffness_n_per_m": model.k_n,
-        "ns_per_particle_substep": float(np.median(times)),
-        "all_ns": sorted(times),
+        # CPU time of the one thread: on a shared machine the wall time counts the waits too
+        "ns_per_particle_substep": float(np.median(cpu_times)),
+        "wall_ns_per_particle_substep": float(np.median(times)),
+        "all_ns": sorted(cpu_times),
     }
 
 
