@@ -69,6 +69,7 @@ def test_search_that_never_converges_says_so_and_keeps_the_stiffest(monkeypatch)
 
 def test_study_carries_the_stiffest_reference_to_every_field_and_picks_the_cheapest(monkeypatch):
     monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 0.1 * m))  # converged at once
+    monkeypatch.setattr(ref, "preset_overlap", lambda: None)  # the default is not soft
     out = ref.study("full", cache=None, log=lambda m: None)
     assert out["reference_max_overlap"] == 0.05 and out["reference_converged"]
     assert [(f["E"], f["B"]) for f in out["fields"]] == ref.fields("full")
@@ -92,9 +93,31 @@ def test_the_reference_itself_is_the_default_when_nothing_cheaper_is_accurate(mo
     # d = 1 + 80 m^2: converges at 1.25 % (against 0.625 %: 0.0094 < 1 %); 2.5 % is off by
     # 0.0375 (> 2 %), and every softer setting by more; sub-steps of t_c/20 add 0.025
     monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 80.0 * m * m, 1.0))
+    monkeypatch.setattr(ref, "preset_overlap", lambda: 0.05)  # softer than the reference
     out = ref.study("full", cache=None, log=lambda m: None)
+    assert not out["reference_stiffened_to_default"]
     assert out["reference_max_overlap"] == 0.0125 and out["reference_converged"]
     assert out["cheapest_accurate"]["setting"] == "soft reference"
+
+
+def test_the_reference_is_never_softer_than_the_preset_default(monkeypatch):
+    # converged at once at 5 % (flat model); a default of 1.25 % is judged against 1.25 %
+    # at the reference sub-step, not against the softer converged 5 %
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 0.1 * m))
+    monkeypatch.setattr(ref, "preset_overlap", lambda: 0.0125)
+    out = ref.study("quick", cache=None, log=lambda m: None)
+    assert out["reference_stiffened_to_default"]
+    assert out["reference_max_overlap"] == 0.0125 and out["reference_substep_fraction"] == ref.SUBSTEP
+    for f in out["fields"]:
+        assert f["settings"]["soft reference"]["overrides"] == ref.soft(0.0125, ref.SUBSTEP)
+
+
+def test_preset_overlap_reads_the_cluster_impact_default():
+    import solver
+
+    contact = solver.load_scene("cluster-impact").contact
+    assert contact.model == "soft" and contact.stiffness == 0
+    assert ref.preset_overlap() == contact.max_overlap
 
 
 def test_a_population_present_in_few_runs_of_both_is_sparse_and_not_scored():

@@ -381,6 +381,15 @@ def reference(base: dict, cache: Path | None, log=None) -> dict:
     }
 
 
+def preset_overlap() -> float | None:
+    """``contact.max_overlap`` of the ``cluster-impact`` preset where its default is soft
+    contacts with the stiffness set by the overlap, else None."""
+    contact = solver.load_scene("cluster-impact").contact
+    if contact.model != "soft" or contact.stiffness > 0:
+        return None
+    return contact.max_overlap
+
+
 def fields(quick) -> list[tuple[float, float]]:
     if quick in (True, "quick", "medium"):
         return [(1000.0, 0.0), (1.0e4, 0.0)]
@@ -398,7 +407,9 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
 
     The convergence pair (sub-step halved; stiffness quadrupled) is run at
     :data:`CONVERGENCE_FIELDS`; the reference at every field is the soft ensemble at the
-    stiffest of the stiffnesses that converged there."""
+    stiffest of the stiffnesses that converged there, or at the preset default's stiffness
+    (at the reference sub-step) where that is stiffer (the quick study's 100-sphere search
+    stops at 2.5 %, softer than the 1.25 % default)."""
     size = ("quick" if quick else "full") if isinstance(quick, bool) else quick
     out: dict = {
         "quick": size == "quick",
@@ -421,6 +432,12 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
     stiffest = min(searched.values(), key=lambda r: (r["max_overlap"], r["substep_fraction"]))
     m, substep = stiffest["max_overlap"], stiffest["substep_fraction"]
     converged = all(r["converged"] for r in searched.values())
+    # never softer than the preset's default: a stiffer setting is judged by a reference at
+    # least as converged as itself (stiffer than a converged stiffness is converged too)
+    default_overlap = preset_overlap()
+    out["reference_stiffened_to_default"] = default_overlap is not None and default_overlap < m
+    if out["reference_stiffened_to_default"]:
+        m, substep = default_overlap, min(substep, SUBSTEP)
     out["reference_max_overlap"] = m
     out["reference_substep_fraction"] = substep
     out["reference_converged"] = converged
