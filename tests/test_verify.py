@@ -57,7 +57,7 @@ def test_quick_report_writes_everything(quick):
         assert chart["reading"]
         assert chart["file"] in (out / "index.html").read_text()
     # a hang guard, not a speed test: about 4 minutes on 2 idle cores (the cluster_ensemble
-    # case runs the quick reference study, ~20 ensembles of 8 runs)
+    # case runs the quick reference study, ~20 ensembles of 16 runs)
     assert results["summary"]["seconds"] < 1500
     assert "rows passed" in proc.stdout
     again = subprocess.run(

@@ -46,6 +46,20 @@ from solver.provenance import provenance, source_fingerprint
 from solver.scene import load_setting
 
 SEEDS = tuple(range(1, 9))
+#: seeds per ensemble by size. The quick study's 100-sphere runs scatter so much that its
+#: criterion is set by the standard errors, estimated from the seeds: with 8 the preset
+#: default scored 1.29 at E = 10^4 (a deposition fraction 0.031 off, 2.6 combined SE),
+#: with 16 and 24 seeds 0.62 and 0.58; the full size (1000 spheres) decides with 8.
+SEEDS_BY_SIZE = {"quick": tuple(range(1, 17)), "medium": SEEDS, "full": SEEDS}
+#: the settings the quick study (CI) scores: the default and the named settings; the
+#: others are for the full study's chart
+QUICK_SETTINGS = (
+    "preset default",
+    "soft (setting 'soft': 10 %)",
+    "impulse, step limits",
+    "impulse, no step limits",
+    "paper-literal",
+)
 START_OVERLAP = 0.05
 SUBSTEP = 0.025
 MAX_HALVINGS = 3
@@ -95,7 +109,7 @@ def settings(quick) -> dict[str, dict | str]:
     settings only charted (they cannot be cheaper and accurate where a stiffer one is not)."""
     impulse = load_setting("impulse")
     free = {**impulse, **load_setting("no-step-limits")}
-    return {
+    every = {
         "preset default": {},
         "soft 2.5 %, t_c/20": soft(0.025, 0.05),
         "soft 1.25 %, t_c/20": soft(0.0125, 0.05),
@@ -109,6 +123,9 @@ def settings(quick) -> dict[str, dict | str]:
         "soft 3.5 %, t_c/20": soft(0.035, 0.05),
         "impulse dt_max/16": {**free, "integrator.dt_max": DT_MAX / 16, "integrator.dt0": DT_MAX / 16},
     }
+    if quick in (True, "quick"):
+        return {name: every[name] for name in QUICK_SETTINGS}
+    return every
 
 
 # --------------------------------------------------------------------------- ensembles
@@ -343,14 +360,14 @@ def _number(value) -> float:
 # --------------------------------------------------------------------------- the study
 
 
-def reference(base: dict, cache: Path | None, log=None) -> dict:
+def reference(base: dict, cache: Path | None, log=None, seeds=SEEDS) -> dict:
     """The softest converged soft-contact ensemble for one field (see the docstring)."""
     m = START_OVERLAP
     tried = []
     for _ in range(MAX_HALVINGS + 1):
-        a = ensemble({**base, **soft(m, SUBSTEP)}, cache=cache, log=log)
-        b = ensemble({**base, **soft(m, SUBSTEP / 2)}, cache=cache, log=log)
-        c = ensemble({**base, **soft(m / 2, SUBSTEP / 2)}, cache=cache, log=log)
+        a = ensemble({**base, **soft(m, SUBSTEP)}, seeds, cache=cache, log=log)
+        b = ensemble({**base, **soft(m, SUBSTEP / 2)}, seeds, cache=cache, log=log)
+        c = ensemble({**base, **soft(m / 2, SUBSTEP / 2)}, seeds, cache=cache, log=log)
         step = compare(a, b, CONVERGED_REL)
         stiff = compare(a, c, CONVERGED_REL)
         tried.append(
@@ -421,14 +438,15 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
             "converged": f"within max(2 combined SE, {CONVERGED_REL:.0%} relative, floors)",
             "accurate": f"within max(2 combined SE, {ACCURATE_REL:.0%} relative, floors)",
             "floors": FLOORS,
-            "seeds": len(SEEDS),
+            "seeds": len(SEEDS_BY_SIZE[size]),
         },
     }
-    labels = settings(quick)
+    labels = settings(size)
+    seeds = SEEDS_BY_SIZE[size]
     searched = {}
     for E, B in CONVERGENCE_FIELDS:
         log(f"  cluster-impact convergence at E = {E:g}, B = {B:g} ({size})")
-        searched[(E, B)] = reference(base_overrides(size, E, B), cache, log)
+        searched[(E, B)] = reference(base_overrides(size, E, B), cache, log, seeds)
     stiffest = min(searched.values(), key=lambda r: (r["max_overlap"], r["substep_fraction"]))
     m, substep = stiffest["max_overlap"], stiffest["substep_fraction"]
     converged = all(r["converged"] for r in searched.values())
@@ -446,7 +464,7 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
         log(f"  cluster-impact reference at E = {E:g}, B = {B:g} ({size})")
         base = base_overrides(size, E, B)
         found = searched.get((E, B))
-        ens = ensemble({**base, **soft(m, substep)}, cache=cache, log=log)
+        ens = ensemble({**base, **soft(m, substep)}, seeds, cache=cache, log=log)
         ref = {
             "converged": found["converged"] if found else converged,
             "max_overlap": m,
@@ -464,7 +482,7 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
         elif over == "softer2":
             over = soft(2 * m, SUBSTEP)
         for base, row in rows:
-            ens = ensemble({**base, **over}, cache=cache, log=log)
+            ens = ensemble({**base, **over}, seeds, cache=cache, log=log)
             sc = compare(ens, row["reference_ensemble"], ACCURATE_REL)
             row["settings"][label] = {
                 "score": sc["score"],
