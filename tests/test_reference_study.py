@@ -199,3 +199,26 @@ def test_a_figure_absent_in_both_ensembles_agrees_and_absent_in_one_does_not():
     assert not got["passed"] and got["worst"] == "deposited:mean_d"
     none["mean"][k] = None  # as JSON may store it
     assert ref.compare(none, dict(none), 0.02)["passed"]
+
+
+def test_stored_only_marks_what_is_not_stored_and_refuses_a_missing_reference(monkeypatch, tmp_path):
+    monkeypatch.setattr(ref, "STORED_ONLY", True)
+    got = ref.ensemble(ref.base_overrides("quick", 1000.0), cache=tmp_path)
+    assert got["missing"] and got["completed"] == 0  # nothing ran: no member file
+    assert not list(tmp_path.rglob("*.json"))
+    with pytest.raises(ValueError, match="stored-only"):
+        ref.study("quick", cache=tmp_path, log=lambda m: None)
+    # the soft ensembles stored, the impulse ones not: those are marked and left off the chart
+    stored = _model(lambda m: 1.0 + 0.1 * m)
+
+    def partly(overrides, seeds=ref.SEEDS, cache=None, log=None):
+        if overrides.get("contact.model") != "impulse":
+            return stored(overrides, seeds)
+        return {**fake(math.nan), "missing": True, "completed": 0, "cpu_seconds_per_run": math.nan}
+
+    monkeypatch.setattr(ref, "ensemble", partly)
+    out = ref.study("full", cache=None, log=lambda m: None)
+    assert "impulse, step limits" in out["missing"] and "preset default" not in out["missing"]
+    assert out["cheapest_accurate"]["setting"] is not None
+    ref.chart(out, tmp_path / "chart.png")
+    assert (tmp_path / "chart.png").stat().st_size > 5000

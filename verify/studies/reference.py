@@ -225,6 +225,9 @@ def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
 
 
 WORKERS = 1
+#: True: ensembles not stored are not run but marked missing (``--stored-only``: a study
+#: still running elsewhere drawn as far as it has come)
+STORED_ONLY = False
 
 
 def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) -> dict:
@@ -241,6 +244,17 @@ def ensemble(overrides: dict, seeds=SEEDS, cache: Path | None = None, log=None) 
             if reusable(stored, version):
                 stored["reused"] = True
                 return stored
+    if STORED_ONLY:
+        return {
+            "key": key,
+            "overrides": overrides,
+            "missing": True,
+            "mean": [math.nan] * len(FIGURE_NAMES),
+            "se": [math.nan] * len(FIGURE_NAMES),
+            "cpu_seconds_per_run": math.nan,
+            "completed": 0,
+            "reused": False,
+        }
     members_dir = Path(cache) / "members" if cache is not None else None
     jobs = [
         (scene.to_toml(), str(members_dir / f"{_scene_hash(scene)}.json") if members_dir else None)
@@ -368,6 +382,8 @@ def reference(base: dict, cache: Path | None, log=None, seeds=SEEDS) -> dict:
         a = ensemble({**base, **soft(m, SUBSTEP)}, seeds, cache=cache, log=log)
         b = ensemble({**base, **soft(m, SUBSTEP / 2)}, seeds, cache=cache, log=log)
         c = ensemble({**base, **soft(m / 2, SUBSTEP / 2)}, seeds, cache=cache, log=log)
+        if any(e.get("missing") for e in (a, b, c)):
+            raise ValueError(f"stored-only: the convergence search at max_overlap {m:g} is not stored")
         step = compare(a, b, CONVERGED_REL)
         stiff = compare(a, c, CONVERGED_REL)
         tried.append(
@@ -465,6 +481,8 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
         base = base_overrides(size, E, B)
         found = searched.get((E, B))
         ens = ensemble({**base, **soft(m, substep)}, seeds, cache=cache, log=log)
+        if ens.get("missing"):
+            raise ValueError(f"stored-only: the reference ensemble at E = {E:g}, B = {B:g} is not stored")
         ref = {
             "converged": found["converged"] if found else converged,
             "max_overlap": m,
@@ -483,6 +501,19 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
             over = soft(2 * m, SUBSTEP)
         for base, row in rows:
             ens = ensemble({**base, **over}, seeds, cache=cache, log=log)
+            if ens.get("missing"):
+                row["settings"][label] = {
+                    "missing": True,
+                    "score": math.nan,
+                    "worst": "-",
+                    "accurate": False,
+                    "cpu_seconds_per_run": math.nan,
+                    "completed": 0,
+                    "per_figure": {},
+                    "overrides": over,
+                    "reused": False,
+                }
+                continue
             sc = compare(ens, row["reference_ensemble"], ACCURATE_REL)
             row["settings"][label] = {
                 "score": sc["score"],
@@ -493,6 +524,7 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
                 "per_figure": sc["per_figure"],
                 "overrides": over,
                 "reused": ens["reused"],
+                "key": ens.get("key"),
             }
     for _, row in rows:
         ens = row["reference_ensemble"]
@@ -508,6 +540,9 @@ def study(quick=True, cache: Path | None = None, log=print, only_fields=None) ->
         }
         out["fields"].append(row)
     out["cheapest_accurate"] = cheapest_accurate(out)
+    out["missing"] = sorted(
+        {name for f in out["fields"] for name, e in f["settings"].items() if e.get("missing")}
+    )
     return out
 
 
@@ -530,7 +565,14 @@ def cheapest_accurate(out: dict) -> dict:
             c = sum(r["cpu_seconds_per_run"] for r in rows)
             if c < cost:
                 best, cost = name, c
-    return {"setting": best, "cpu_seconds_per_run_summed": cost if best else None}
+    same = []
+    if best is not None:
+        keys = [f["settings"][best].get("key") for f in out["fields"]]
+        for name in names:
+            other = [f["settings"][name].get("key") for f in out["fields"]]
+            if name != best and None not in keys and other == keys:
+                same.append(name)
+    return {"setting": best, "same_as": same, "cpu_seconds_per_run_summed": cost if best else None}
 
 
 def chart(out: dict, path: Path) -> Path:
@@ -549,6 +591,8 @@ def chart(out: dict, path: Path) -> Path:
     for k, name in enumerate(names):
         for m, f in enumerate(out["fields"]):
             entry = f["settings"][name]
+            if entry.get("missing"):
+                continue
             ax.plot(
                 max(entry["score"], 1e-2),
                 entry["cpu_seconds_per_run"],
@@ -571,8 +615,13 @@ def chart(out: dict, path: Path) -> Path:
         f"cluster-impact: cost against accuracy ({size}, {out['criterion']['seeds']} seeds per ensemble)",
         fontsize=10,
     )
+
+    def label(name):
+        missing = sum(bool(f["settings"][name].get("missing")) for f in out["fields"])
+        return name + (f" ({missing} of {len(out['fields'])} fields not run yet)" if missing else "")
+
     handles = [
-        Line2D([], [], marker=markers[k % len(markers)], color=f"C{k}", ls="", ms=7, label=name)
+        Line2D([], [], marker=markers[k % len(markers)], color=f"C{k}", ls="", ms=7, label=label(name))
         for k, name in enumerate(names)
     ]
     handles += [
@@ -602,6 +651,8 @@ def case_chart(case: dict, out: Path) -> dict:
     name = "wp_cluster_reference.png"
     chart(study, Path(out) / name)
     cheapest = study["cheapest_accurate"]["setting"]
+    if cheapest and study["cheapest_accurate"].get("same_as"):
+        cheapest += " (= " + ", ".join(study["cheapest_accurate"]["same_as"]) + ")"
     return {
         "file": name,
         "title": "cluster-impact: cost against accuracy, every setting against the soft reference "
@@ -625,9 +676,15 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=1, help="processes per ensemble (default 1)")
     parser.add_argument("--cache", default="docs/verification/ensembles", help="folder of stored ensembles")
     parser.add_argument("--out", default="docs/verification", help="folder for reference-SIZE.json and .png")
+    parser.add_argument(
+        "--stored-only",
+        action="store_true",
+        help="run nothing: draw the study from the stored ensembles, the others marked missing",
+    )
     args = parser.parse_args(argv)
-    global WORKERS
+    global WORKERS, STORED_ONLY
     WORKERS = max(1, args.workers)
+    STORED_ONLY = args.stored_only
     out = study(args.size, cache=Path(args.cache), log=lambda m: print(m, flush=True))
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
