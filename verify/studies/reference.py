@@ -585,9 +585,28 @@ def chart(out: dict, path: Path) -> Path:
     from matplotlib.lines import Line2D
 
     names = [n for n in (out["fields"][0]["settings"] if out["fields"] else []) if n != "soft reference"]
-    markers = "osD^v<>PX*h"
+    # a setting that is the same scene as an earlier one (the preset default and the
+    # candidate it was chosen from) is drawn once, under both names
+    aliases: dict[str, list[str]] = {}
+    for name in list(names):
+        keys = [f["settings"][name].get("key") for f in out["fields"]]
+        first = next(
+            (
+                n
+                for n in aliases
+                if None not in keys and [f["settings"][n].get("key") for f in out["fields"]] == keys
+            ),
+            None,
+        )
+        if first is None:
+            aliases[name] = []
+        else:
+            aliases[first].append(name)
+    names = list(aliases)
+    markers = "osD^v<>PX*hd"
+    colours = plt.get_cmap("tab20").colors
     fills = ["full", "none", "left", "bottom", "right", "top"]
-    fig, ax = plt.subplots(figsize=(9.5, 5.2))
+    fig, ax = plt.subplots(figsize=(10.5, 5.4))
     for k, name in enumerate(names):
         for m, f in enumerate(out["fields"]):
             entry = f["settings"][name]
@@ -597,7 +616,7 @@ def chart(out: dict, path: Path) -> Path:
                 max(entry["score"], 1e-2),
                 entry["cpu_seconds_per_run"],
                 markers[k % len(markers)],
-                color=f"C{k}",
+                color=colours[(2 * k) % 20 + (k // 10) % 2],
                 fillstyle=fills[m % len(fills)],
                 ms=8,
                 mew=1.5,
@@ -618,10 +637,19 @@ def chart(out: dict, path: Path) -> Path:
 
     def label(name):
         missing = sum(bool(f["settings"][name].get("missing")) for f in out["fields"])
-        return name + (f" ({missing} of {len(out['fields'])} fields not run yet)" if missing else "")
+        text = " = ".join([name, *aliases[name]])
+        return text + (f" ({missing} of {len(out['fields'])} fields not run yet)" if missing else "")
 
     handles = [
-        Line2D([], [], marker=markers[k % len(markers)], color=f"C{k}", ls="", ms=7, label=label(name))
+        Line2D(
+            [],
+            [],
+            marker=markers[k % len(markers)],
+            color=colours[(2 * k) % 20 + (k // 10) % 2],
+            ls="",
+            ms=7,
+            label=label(name),
+        )
         for k, name in enumerate(names)
     ]
     handles += [
