@@ -222,3 +222,16 @@ def test_stored_only_marks_what_is_not_stored_and_refuses_a_missing_reference(mo
     assert out["cheapest_accurate"]["setting"] is not None
     ref.chart(out, tmp_path / "chart.png")
     assert (tmp_path / "chart.png").stat().st_size > 5000
+
+
+def test_soft_keys_are_inert_in_an_impulse_scene_and_not_in_a_soft_one():
+    import solver
+
+    impulse = solver.load_setting("impulse")
+    a = solver.load_scene("cluster-impact", {**impulse, "seed": 2})
+    b = solver.load_scene("cluster-impact", {**impulse, "seed": 2, "contact.max_overlap": 0.2})
+    assert ref.canonical_scene(a) == ref.canonical_scene(b)
+    c = solver.load_scene("cluster-impact", {"seed": 2})
+    d = solver.load_scene("cluster-impact", {"seed": 2, "contact.max_overlap": 0.2})
+    assert ref.canonical_scene(c) != ref.canonical_scene(d)
+    assert "max_overlap" in ref.canonical_scene(c) and "max_overlap" not in ref.canonical_scene(a)

@@ -148,15 +148,32 @@ FIGURE_NAMES = tuple(f"{pop}:{key}" for pop in POPULATIONS for key, _ in FIGURES
 FIGURE_KINDS = tuple(kind for _ in POPULATIONS for _, kind in FIGURES)
 
 
+#: keys only soft contacts (and their r-RESPA stepping) read: inert in an impulse scene
+SOFT_ONLY_KEYS = (
+    "contact.stiffness",
+    "contact.max_overlap",
+    "contact.approach_speed",
+    "contact.tangential_stiffness",
+    "contact.tangential_damping",
+    "contact.substep_fraction",
+    "contact.neighbour_skin",
+    "integrator.outer_dt",
+    "integrator.outer_displacement",
+)
+
+
 def canonical_scene(scene: solver.Scene) -> str:
     """The scene's physics as text: every value that differs from its key's default, tables
     present or not; the name and description left out. A key added later with a default
-    that keeps the old behaviour leaves the text (and so the stored ensembles) unchanged."""
+    that keeps the old behaviour leaves the text (and so the stored ensembles) unchanged,
+    and so do the soft-contact keys in an impulse scene (:data:`SOFT_ONLY_KEYS`: the
+    preset's soft stiffness may change without retiring the impulse model's ensembles)."""
     import dataclasses
 
     from solver.scene.tables import _TOP_DEFAULTS, TABLES
 
     data = solver.scene.scene_to_dict(scene)
+    inert = () if scene.contact.model == "soft" else SOFT_ONLY_KEYS
     top = ("duration", "seed", "analysis")
     lines = [f"{k} = {json.dumps(data[k])}" for k in top if data[k] != _TOP_DEFAULTS[k]]
     for table, cls in TABLES.items():
@@ -166,6 +183,8 @@ def canonical_scene(scene: solver.Scene) -> str:
         defaults = {f.name: f.default for f in fields if f.default is not dataclasses.MISSING}
         lines.append(f"[{table}]")
         for key, value in data[table].items():
+            if f"{table}.{key}" in inert:
+                continue
             default = defaults.get(key, dataclasses.MISSING)
             same = default is not dataclasses.MISSING and json.dumps(value) == json.dumps(
                 list(default) if isinstance(default, tuple) else default
