@@ -238,7 +238,7 @@ def _run_one(job: tuple[str, str | None]) -> tuple[list[float], float, str]:
     values = figures(res) if res.status == "done" else [math.nan] * len(FIGURE_NAMES)
     if member is not None:
         Path(member).parent.mkdir(parents=True, exist_ok=True)
-        record = {"values": values, "cpu_seconds": seconds, "status": res.status}
+        record = {"values": values, "cpu_seconds": seconds, "status": res.status, "message": res.message}
         Path(member).write_text(json.dumps({**record, **version}, default=float))
     return values, seconds, res.status
 
