@@ -235,3 +235,21 @@ def test_soft_keys_are_inert_in_an_impulse_scene_and_not_in_a_soft_one():
     d = solver.load_scene("cluster-impact", {"seed": 2, "contact.max_overlap": 0.2})
     assert ref.canonical_scene(c) != ref.canonical_scene(d)
     assert "max_overlap" in ref.canonical_scene(c) and "max_overlap" not in ref.canonical_scene(a)
+
+
+def test_the_full_report_reads_the_stored_ensembles(monkeypatch):
+    from verify.cases import cluster_ensemble
+
+    seen = {}
+
+    def study(quick, cache=None, log=None):
+        seen["cache"] = cache
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(ref, "study", study)
+    with pytest.raises(RuntimeError):
+        cluster_ensemble.run(quick=False)
+    assert seen["cache"] == cluster_ensemble.STORED and (cluster_ensemble.STORED / "README.md").is_file()
+    with pytest.raises(RuntimeError):
+        cluster_ensemble.run(quick=True)
+    assert seen["cache"] is None  # the quick study computes its own, in the run

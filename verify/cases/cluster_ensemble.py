@@ -34,8 +34,16 @@ WHY_ACCURATE = (
 LAST: dict = {}
 
 
+#: the stored full-size ensembles (reused where the scene hash and the code version match)
+STORED = Path(__file__).resolve().parents[2] / "docs" / "verification" / "ensembles"
+
+
 def run(quick: bool = True, overrides: dict | None = None, cache: Path | None = None) -> CaseResult:
+    """The quick study computes everything in the run; the full one reads and writes
+    ``cache``, by default the repository's stored ensembles (:data:`STORED`)."""
     cr = CaseResult("cluster_ensemble", "cluster-impact: every setting against the soft reference", "10")
+    if cache is None and not quick:
+        cache = STORED
     out = ref.study(quick, cache=cache, log=lambda m: None)
     LAST.clear()
     LAST.update(out)
