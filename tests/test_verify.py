@@ -214,3 +214,31 @@ def test_chain_impact_two_spheres():
     out = exact.chain_impact(2, 0.025, 50.0, 0.05, lambda dv: exact.restitution(dv, 0.5, 0.2, 10.0))
     assert out["events"] >= 3
     assert all(v < 0 for v in out["velocities"])
+
+
+def test_merge_keeps_the_cases_not_run_again(tmp_path):
+    from verify.report import build
+
+    quiet = lambda s: None  # noqa: E731
+    first = build(tmp_path, quick=True, only=["spring_pair", "stack"], studies=False, log=quiet)
+    assert {g["name"] for g in first["groups"]} == {"spring_pair", "stack"}
+    again = build(tmp_path, quick=True, only=["stack"], studies=False, log=quiet, merge=True)
+    assert [g["name"] for g in again["groups"]] == ["spring_pair", "stack"]  # the report's order
+    assert again["summary"]["rows"] == first["summary"]["rows"]
+    assert again["meta"]["merged"][-1]["kept"] == ["spring_pair"]
+    reread = json.loads((tmp_path / "results.json").read_text())
+    assert {r["case"] for r in reread["cases"]} == {"spring_pair", "stack"}
+    assert "kept from the run of" in (tmp_path / "report.md").read_text()
+    # without --merge the report holds only what ran
+    alone = build(tmp_path, quick=True, only=["stack"], studies=False, log=quiet)
+    assert [g["name"] for g in alone["groups"]] == ["stack"]
+    # a report of another size or other settings is not merged into
+    with pytest.raises(ValueError, match="--merge"):
+        build(tmp_path, quick=False, only=["stack"], studies=False, log=quiet, merge=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "verify", "report", "--out", str(tmp_path), "--only", "stack", "--merge"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 2 and "--merge" in proc.stderr and proc.stderr.count("\n") == 1

@@ -49,6 +49,11 @@ def _parser() -> argparse.ArgumentParser:
         "--no-studies", action="store_true", help="skip the convergence/stability/work-precision studies"
     )
     r.add_argument(
+        "--merge",
+        action="store_true",
+        help="keep the cases (and with --no-studies the studies) of DIR/results.json not run now",
+    )
+    r.add_argument(
         "--set",
         action="append",
         default=[],
@@ -95,6 +100,14 @@ def main(argv: list[str] | None = None) -> int:
     if out.exists() and not out.is_dir():
         sys.stderr.write(f"verify: error: --out '{out}' exists and is not a folder\n")
         return 2
+    if args.merge:
+        from .report import _previous
+
+        try:
+            _previous(out, args.quick, overrides or None)
+        except ValueError as exc:
+            sys.stderr.write(f"verify: error: {exc}\n")
+            return 2
     t0 = time.perf_counter()
     print(f"verify report -> {out} ({'quick' if args.quick else 'full'})", flush=True)
     results = build(
@@ -104,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides=overrides or None,
         studies=not args.no_studies,
         log=lambda s: print(s, flush=True),
+        merge=args.merge,
     )
     print("\n".join(summary_lines(results)))
     print(

@@ -76,10 +76,16 @@ def build(
     overrides: dict | None = None,
     studies: bool = True,
     log=print,
+    merge: bool = False,
 ) -> dict:
-    """Run everything, write the report into ``out``; returns the results dict."""
+    """Run everything, write the report into ``out``; returns the results dict.
+
+    ``merge``: keep what ``out/results.json`` holds of the cases (and, without
+    ``studies``, the studies) not run now, so that one case of a long report can be run
+    again, or run last (the full study's stored ensembles), into the same report."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    previous = _previous(out, quick, overrides) if merge else None
     t_start = time.perf_counter()
     warnings.filterwarnings("ignore", category=RuntimeWarning, module="numpy")
     groups: list[CaseResult] = []
@@ -102,7 +108,19 @@ def build(
     for cr in groups:
         for r in cr.rows:
             r["case"] = cr.name
+    run_now = {cr.name for cr in groups}
     rows = [r for cr in groups for r in cr.rows]
+    kept_groups, merged = [], []
+    if previous is not None:
+        kept_groups = [g for g in previous["groups"] if g["name"] not in run_now]
+        rows = [r for r in previous["cases"] if r.get("case") not in run_now] + rows
+        if not studies:
+            results_studies = previous.get("studies", {})
+        merged = previous["meta"].get("merged", []) + [
+            {"date": previous["meta"]["date"], "kept": [g["name"] for g in kept_groups]}
+        ]
+        order = list(case_registry.NAMES)
+        rows.sort(key=lambda r: order.index(r["case"]) if r.get("case") in order else len(order))
     summary = {
         "rows": len(rows),
         "passed": sum(r["passed"] for r in rows),
@@ -121,21 +139,25 @@ def build(
                 "numpy": np.__version__,
                 "machine": platform.machine(),
                 "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+                "merged": merged,
             },
             "summary": summary,
             "cases": rows,
-            "groups": [
-                {
-                    "name": cr.name,
-                    "title": cr.title,
-                    "section": cr.section,
-                    "seconds": cr.seconds,
-                    "notes": cr.notes,
-                    "passed": cr.passed,
-                    "data": cr.data,
-                }
-                for cr in groups
-            ],
+            "groups": _ordered(
+                kept_groups
+                + [
+                    {
+                        "name": cr.name,
+                        "title": cr.title,
+                        "section": cr.section,
+                        "seconds": cr.seconds,
+                        "notes": cr.notes,
+                        "passed": cr.passed,
+                        "data": cr.data,
+                    }
+                    for cr in groups
+                ]
+            ),
             "studies": results_studies,
             "charts": [],
         }
@@ -143,6 +165,27 @@ def build(
     results["charts"] = draw_charts(results, out, log)
     write(results, out)
     return results
+
+
+def _previous(out: Path, quick: bool, overrides: dict | None) -> dict | None:
+    """The report in ``out`` to merge into: None when there is none; a ValueError when it
+    was made with another size or other settings (its rows would not be comparable)."""
+    path = out / "results.json"
+    if not path.is_file():
+        return None
+    previous = json.loads(path.read_text())
+    meta = previous.get("meta", {})
+    if meta.get("quick") != quick or (meta.get("overrides") or {}) != (overrides or {}):
+        raise ValueError(
+            f"--merge: {path} was made with quick={meta.get('quick')} and --set "
+            f"{meta.get('overrides') or {}}; this run has quick={quick} and --set {overrides or {}}"
+        )
+    return previous
+
+
+def _ordered(groups: list[dict]) -> list[dict]:
+    order = list(case_registry.NAMES)
+    return sorted(groups, key=lambda g: order.index(g["name"]) if g["name"] in order else len(order))
 
 
 def draw_charts(results: dict, out: Path, log=print) -> list[dict]:
@@ -290,6 +333,11 @@ def markdown(results: dict) -> str:
     L.append(
         f"Solver {m['solver_version']}, Python {m['python']}, NumPy {m['numpy']}, {m['machine']}, "
         f"{m['date']}; {'--quick' if m['quick'] else 'full'} run."
+        + "".join(
+            f" Merged (`--merge`): {', '.join(x['kept'])} kept from the run of {x['date']}."
+            for x in m.get("merged", [])
+            if x["kept"]
+        )
     )
     L.append("")
     L.append(
