@@ -253,3 +253,17 @@ def test_the_full_report_reads_the_stored_ensembles(monkeypatch):
     with pytest.raises(RuntimeError):
         cluster_ensemble.run(quick=True)
     assert seen["cache"] is None  # the quick study computes its own, in the run
+
+
+def test_chart_draws_a_study_read_back_from_json(monkeypatch, tmp_path):
+    import json
+
+    from verify.common import plain
+
+    monkeypatch.setattr(ref, "ensemble", _model(lambda m: 1.0 + 0.1 * m))
+    monkeypatch.setattr(ref, "preset_overlap", lambda: None)
+    out = ref.study("full", cache=None, log=lambda m: None)
+    out["fields"][0]["settings"]["paper-literal"]["score"] = math.inf  # as a one-sided population scores
+    back = json.loads(json.dumps(plain(out), allow_nan=False))
+    ref.case_chart({"data": {"study": back}}, tmp_path)
+    assert (tmp_path / "wp_cluster_reference.png").stat().st_size > 5000

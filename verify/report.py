@@ -127,7 +127,11 @@ def build(
         "failed": sum(not r["passed"] for r in rows),
         "expected_limitations": sum(r["verdict"] == "expected limitation" for r in rows),
         "all_passed": all(r["passed"] for r in rows),
-        "seconds": time.perf_counter() - t_start,
+        # with --merge: this run's time and the kept cases' (and studies') own
+        "seconds": time.perf_counter()
+        - t_start
+        + sum(g.get("seconds", 0.0) for g in kept_groups)
+        + (sum(v.get("seconds", 0.0) for v in results_studies.values()) if previous and not studies else 0.0),
     }
     results = plain(
         {

@@ -629,10 +629,12 @@ def chart(out: dict, path: Path) -> Path:
     for k, name in enumerate(names):
         for m, f in enumerate(out["fields"]):
             entry = f["settings"][name]
-            if entry.get("missing"):
+            # JSON stores an infinite score (a population one ensemble lacks) as null
+            score = _number(entry["score"])
+            if entry.get("missing") or not math.isfinite(score):
                 continue
             ax.plot(
-                max(entry["score"], 1e-2),
+                max(score, 1e-2),
                 entry["cpu_seconds_per_run"],
                 markers[k % len(markers)],
                 color=colours[(2 * k) % 20 + (k // 10) % 2],
