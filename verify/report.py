@@ -110,17 +110,18 @@ def build(
             r["case"] = cr.name
     run_now = {cr.name for cr in groups}
     rows = [r for cr in groups for r in cr.rows]
-    kept_groups, merged = [], []
+    kept_groups, merged, kept_seconds = [], [], 0.0
     if previous is not None:
         kept_groups = [g for g in previous["groups"] if g["name"] not in run_now]
         rows = [r for r in previous["cases"] if r.get("case") not in run_now] + rows
+        kept_seconds = sum(g.get("seconds", 0.0) for g in kept_groups)
         if not studies:
             results_studies = previous.get("studies", {})
+            kept_seconds += sum(v.get("seconds", 0.0) for v in results_studies.values())
         merged = previous["meta"].get("merged", []) + [
             {"date": previous["meta"]["date"], "kept": [g["name"] for g in kept_groups]}
         ]
-        order = list(case_registry.NAMES)
-        rows.sort(key=lambda r: order.index(r["case"]) if r.get("case") in order else len(order))
+        rows.sort(key=lambda r: _case_rank(r.get("case")))
     summary = {
         "rows": len(rows),
         "passed": sum(r["passed"] for r in rows),
@@ -128,10 +129,7 @@ def build(
         "expected_limitations": sum(r["verdict"] == "expected limitation" for r in rows),
         "all_passed": all(r["passed"] for r in rows),
         # with --merge: this run's time and the kept cases' (and studies') own
-        "seconds": time.perf_counter()
-        - t_start
-        + sum(g.get("seconds", 0.0) for g in kept_groups)
-        + (sum(v.get("seconds", 0.0) for v in results_studies.values()) if previous and not studies else 0.0),
+        "seconds": time.perf_counter() - t_start + kept_seconds,
     }
     results = plain(
         {
@@ -187,9 +185,14 @@ def _previous(out: Path, quick: bool, overrides: dict | None) -> dict | None:
     return previous
 
 
+def _case_rank(name: str | None) -> int:
+    """A case's place in the report's order (unknown names last)."""
+    order = case_registry.NAMES
+    return order.index(name) if name in order else len(order)
+
+
 def _ordered(groups: list[dict]) -> list[dict]:
-    order = list(case_registry.NAMES)
-    return sorted(groups, key=lambda g: order.index(g["name"]) if g["name"] in order else len(order))
+    return sorted(groups, key=lambda g: _case_rank(g["name"]))
 
 
 def draw_charts(results: dict, out: Path, log=print) -> list[dict]:

@@ -84,9 +84,8 @@ def run(quick: bool = True, overrides: dict | None = None, cache: Path | None = 
     cr.data["study"] = out
     cheapest = out["cheapest_accurate"]
     cr.notes.append(
-        f"cheapest setting accurate at every field: {cheapest['setting']}"
-        + (f" (= {', '.join(cheapest['same_as'])})" if cheapest.get("same_as") else "")
-        + f" ({cheapest['cpu_seconds_per_run_summed'] or float('nan'):.2f} CPU s per run, "
+        f"cheapest setting accurate at every field: {ref.cheapest_label(cheapest)}"
+        f" ({cheapest['cpu_seconds_per_run_summed'] or float('nan'):.2f} CPU s per run, "
         "summed over the fields)"
     )
     for f in out["fields"]:

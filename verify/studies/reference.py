@@ -586,12 +586,34 @@ def cheapest_accurate(out: dict) -> dict:
                 best, cost = name, c
     same = []
     if best is not None:
-        keys = [f["settings"][best].get("key") for f in out["fields"]]
-        for name in names:
-            other = [f["settings"][name].get("key") for f in out["fields"]]
-            if name != best and None not in keys and other == keys:
-                same.append(name)
+        for first, rest in identical_settings(out, names).items():
+            if best in (first, *rest):
+                same = [n for n in (first, *rest) if n != best]
     return {"setting": best, "same_as": same, "cpu_seconds_per_run_summed": cost if best else None}
+
+
+def identical_settings(out: dict, names) -> dict[str, list[str]]:
+    """``names`` grouped by scene: first name -> the later names whose ensembles have the
+    same key at every field (the preset default and the candidate it was chosen from).
+    A setting without a key at some field (missing, or the reference) stands alone."""
+    groups: dict[str, list[str]] = {}
+    keys_of: dict[str, list] = {}
+    for name in names:
+        keys = [f["settings"][name].get("key") for f in out["fields"]]
+        first = None if None in keys else next((n for n, k in keys_of.items() if k == keys), None)
+        if first is None:
+            groups[name], keys_of[name] = [], keys
+        else:
+            groups[first].append(name)
+    return groups
+
+
+def cheapest_label(cheapest: dict) -> str | None:
+    """The cheapest accurate setting's name, with the names identical to it."""
+    name = cheapest["setting"]
+    if name and cheapest.get("same_as"):
+        name += " (= " + ", ".join(cheapest["same_as"]) + ")"
+    return name
 
 
 def chart(out: dict, path: Path) -> Path:
@@ -604,26 +626,12 @@ def chart(out: dict, path: Path) -> Path:
     from matplotlib.lines import Line2D
 
     names = [n for n in (out["fields"][0]["settings"] if out["fields"] else []) if n != "soft reference"]
-    # a setting that is the same scene as an earlier one (the preset default and the
-    # candidate it was chosen from) is drawn once, under both names
-    aliases: dict[str, list[str]] = {}
-    for name in list(names):
-        keys = [f["settings"][name].get("key") for f in out["fields"]]
-        first = next(
-            (
-                n
-                for n in aliases
-                if None not in keys and [f["settings"][n].get("key") for f in out["fields"]] == keys
-            ),
-            None,
-        )
-        if first is None:
-            aliases[name] = []
-        else:
-            aliases[first].append(name)
+    # a setting that is the same scene as an earlier one is drawn once, under both names
+    aliases = identical_settings(out, names)
     names = list(aliases)
     markers = "osD^v<>PX*hd"
-    colours = plt.get_cmap("tab20").colors
+    tab20 = plt.get_cmap("tab20").colors
+    colours = [tab20[(2 * k) % 20 + (k // 10) % 2] for k in range(len(names))]
     fills = ["full", "none", "left", "bottom", "right", "top"]
     fig, ax = plt.subplots(figsize=(10.5, 5.4))
     for k, name in enumerate(names):
@@ -637,7 +645,7 @@ def chart(out: dict, path: Path) -> Path:
                 max(score, 1e-2),
                 entry["cpu_seconds_per_run"],
                 markers[k % len(markers)],
-                color=colours[(2 * k) % 20 + (k // 10) % 2],
+                color=colours[k],
                 fillstyle=fills[m % len(fills)],
                 ms=8,
                 mew=1.5,
@@ -666,7 +674,7 @@ def chart(out: dict, path: Path) -> Path:
             [],
             [],
             marker=markers[k % len(markers)],
-            color=colours[(2 * k) % 20 + (k // 10) % 2],
+            color=colours[k],
             ls="",
             ms=7,
             label=label(name),
@@ -699,9 +707,7 @@ def case_chart(case: dict, out: Path) -> dict:
     study = case["data"]["study"]
     name = "wp_cluster_reference.png"
     chart(study, Path(out) / name)
-    cheapest = study["cheapest_accurate"]["setting"]
-    if cheapest and study["cheapest_accurate"].get("same_as"):
-        cheapest += " (= " + ", ".join(study["cheapest_accurate"]["same_as"]) + ")"
+    cheapest = cheapest_label(study["cheapest_accurate"])
     return {
         "file": name,
         "title": "cluster-impact: cost against accuracy, every setting against the soft reference "
