@@ -267,3 +267,18 @@ def test_chart_draws_a_study_read_back_from_json(monkeypatch, tmp_path):
     back = json.loads(json.dumps(plain(out), allow_nan=False))
     ref.case_chart({"data": {"study": back}}, tmp_path)
     assert (tmp_path / "wp_cluster_reference.png").stat().st_size > 5000
+
+
+def test_stored_only_with_nothing_stored_is_a_one_line_error(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "verify.studies.reference", "quick", "--stored-only"]
+        + ["--cache", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "stored-only" in proc.stderr and str(tmp_path) in proc.stderr

@@ -35,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -740,7 +741,11 @@ def main(argv=None) -> int:
     global WORKERS, STORED_ONLY
     WORKERS = max(1, args.workers)
     STORED_ONLY = args.stored_only
-    out = study(args.size, cache=Path(args.cache), log=lambda m: print(m, flush=True))
+    try:
+        out = study(args.size, cache=Path(args.cache), log=lambda m: print(m, flush=True))
+    except ValueError as exc:  # --stored-only and a needed ensemble is not stored
+        print(f"python -m verify.studies.reference: error: {exc} (in {args.cache})", file=sys.stderr)
+        return 2
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / f"reference-{args.size}.json").write_text(json.dumps(out, default=float, indent=1))
